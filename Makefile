@@ -1,0 +1,130 @@
+# HTAT -- one Makefile for the whole tree.
+#
+#   make            build build/htat-sim
+#   make test       install missing Debian packages, build, run every test;
+#                   ends with the line "N passed, N failed"
+#   make bench      run the benchmarks in bench/
+#   make models     regenerate models/ from ../shared/data (see models/README.md)
+#   make V=1 ...    show the commands
+#   make SANITIZE=address,undefined test   build with sanitizers
+#
+# Sources are listed per module; header dependencies come from -MMD -MP.
+
+BUILD   ?= build
+PREFIX  ?= /usr/local
+CC      ?= cc
+CXX     ?= c++
+
+PKGS    := simbody jansson libxml-2.0 gsl nlopt
+PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lglpk -lm
+CMOCKA_CFLAGS := $(shell pkg-config --cflags cmocka 2>/dev/null)
+CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null)
+
+WARN    := -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes \
+           -Wformat=2 -Wwrite-strings -Wpointer-arith -Wno-format-nonliteral
+CXXWARN := -Wall -Wextra -Wno-unused-parameter
+ifeq ($(CI),true)
+WARN    += -Werror
+endif
+
+OPT     ?= -O2 -g
+ifneq ($(SANITIZE),)
+OPT     := -O1 -g -fno-omit-frame-pointer -fsanitize=$(SANITIZE)
+LDSAN   := -fsanitize=$(SANITIZE)
+endif
+
+MODELS_DIR := $(abspath models)
+CPPFLAGS += -Icore -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
+CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS)
+CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(PKG_CFLAGS)
+LDFLAGS  += $(LDSAN)
+
+ifeq ($(V),1)
+Q :=
+else
+Q := @
+endif
+
+CORE_SRC   := core/sim_err.c core/muscle.c core/model.c core/osim.c core/hbe.c \
+              core/strength.c
+CORE_CXX   := core/mbs.cpp
+DAEMON_SIM := daemon/htat-sim.c daemon/cli.c
+
+CORE_OBJ   := $(CORE_SRC:%.c=$(BUILD)/obj/%.o) $(CORE_CXX:%.cpp=$(BUILD)/obj/%.o)
+SIM_OBJ    := $(DAEMON_SIM:%.c=$(BUILD)/obj/%.o)
+
+# One cmocka executable per test file; tests/ mirrors the source tree.
+TEST_SRC   := $(wildcard tests/core/test_*.c tests/daemon/test_*.c)
+TEST_BIN   := $(TEST_SRC:%.c=$(BUILD)/%)
+BENCH_SRC  := $(wildcard bench/bench_*.c)
+BENCH_BIN  := $(BENCH_SRC:%.c=$(BUILD)/%)
+
+.PHONY: all test check bench deps clean models install debug
+all: $(BUILD)/htat-sim
+
+$(BUILD)/libhtatcore.a: $(CORE_OBJ)
+	@echo "  AR      $@"
+	$(Q)ar rcs $@ $^
+
+$(BUILD)/htat-sim: $(SIM_OBJ) $(BUILD)/libhtatcore.a
+	@echo "  LD      $@"
+	$(Q)$(CXX) $(LDFLAGS) -o $@ $(SIM_OBJ) $(BUILD)/libhtatcore.a $(PKG_LIBS)
+
+$(BUILD)/obj/%.o: %.c
+	@mkdir -p $(dir $@)
+	@echo "  CC      $<"
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
+
+$(BUILD)/obj/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	@echo "  CXX     $<"
+	$(Q)$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c -o $@ $<
+
+$(BUILD)/tests/%: tests/%.c $(BUILD)/libhtatcore.a
+	@mkdir -p $(dir $@)
+	@echo "  TEST    $<"
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) $(CMOCKA_CFLAGS) -Itests -MF $@.d -o $@.o -c $<
+	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatcore.a $(PKG_LIBS) $(CMOCKA_LIBS)
+
+$(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a
+	@mkdir -p $(dir $@)
+	@echo "  BENCH   $<"
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -MF $@.d -o $@.o -c $<
+	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatcore.a $(PKG_LIBS)
+
+# The package check runs first in its own make so that pkg-config above sees
+# what it installed.
+deps:
+	$(Q)sh scripts/deps.sh test
+
+test check: deps
+	$(Q)$(MAKE) --no-print-directory test-run
+
+.PHONY: test-run
+test-run: $(BUILD)/htat-sim $(TEST_BIN)
+	$(Q)sh tests/run.sh $(BUILD)
+
+bench: deps
+	$(Q)$(MAKE) --no-print-directory bench-run
+
+.PHONY: bench-run
+bench-run: $(BUILD)/htat-sim $(BENCH_BIN)
+	$(Q)sh bench/run.sh $(BUILD)
+
+# Regenerate the committed model files from ../shared/data (needs it).
+models: $(BUILD)/htat-sim
+	$(Q)sh models/derive.sh $(BUILD)/htat-sim
+
+debug:
+	$(Q)$(MAKE) OPT="-O0 -g3" BUILD=build-debug
+
+install: all
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/htat/models
+	install -m 0755 $(BUILD)/htat-sim $(DESTDIR)$(PREFIX)/bin/
+	cp -r models/. $(DESTDIR)$(PREFIX)/share/htat/models/
+
+clean:
+	rm -rf $(BUILD) build-debug
+
+-include $(CORE_OBJ:.o=.d) $(SIM_OBJ:.o=.d) $(TEST_BIN:=.d) $(BENCH_BIN:=.d)

@@ -1,0 +1,441 @@
+/*
+ * sim.h -- the public interface of core/, HTAT's simulation library.
+ *
+ * core/ holds the head-neck model (its file format, the OpenSim importer,
+ * subjects, headborne equipment), the Millard muscle curves, the Simbody
+ * bridge and the strength computation.  It has no globals, no SQLite and no
+ * HTTP; daemon/ and api/ use it only through this header.
+ *
+ * Conventions used throughout:
+ *   - functions that can fail return 0 or a negative SIM_E* code and, when
+ *     `err` is not NULL, write a one-line message of at most SIM_ERR_LEN bytes
+ *     that names the offending field or argument;
+ *   - constructors (x_new, x_load, x_import) return NULL on failure and fill
+ *     `err`; their results are freed with the matching x_free, and
+ *     x_free(NULL) is a no-op;
+ *   - units are SI (m, kg, s, N, N·m, rad) unless a name says otherwise
+ *     (_Ncm, _deg); frames are OpenSim's: x anterior, y superior, z right;
+ *     a positive rotation about z (pitch) is extension.
+ */
+#ifndef HTAT_SIM_H
+#define HTAT_SIM_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ------------------------------------------------------------------------ */
+/* sim_err.c -- error codes and their messages                               */
+/* ------------------------------------------------------------------------ */
+
+#define SIM_ERR_LEN 256
+
+/* X(name, value, message): the one list the enum and the tables come from. */
+#define SIM_ERRNO_MAP(X)                                                      \
+	X(SIM_EINVAL, -1001, "invalid input")                                 \
+	X(SIM_ENOMEM, -1002, "out of memory")                                 \
+	X(SIM_EIO, -1003, "input/output error")                               \
+	X(SIM_EPARSE, -1004, "malformed file")                                \
+	X(SIM_ENUMERIC, -1005, "numerical failure")                           \
+	X(SIM_ENOTFOUND, -1006, "not found")                                  \
+	X(SIM_EUNSUPPORTED, -1007, "unsupported model feature")
+
+enum sim_errcode {
+	SIM_OK = 0,
+#define SIM__ERR_ENUM(name, value, msg) name = value,
+	SIM_ERRNO_MAP(SIM__ERR_ENUM)
+#undef SIM__ERR_ENUM
+};
+
+/* Message for a SIM_E* code (or a negated errno); never NULL, static. */
+const char *sim_strerror(int code);
+/* Symbolic name ("SIM_EINVAL"); never NULL, static. */
+const char *sim_errname(int code);
+/* Write a formatted message into err (if not NULL) and return code. */
+int sim_error(char *err, int code, const char *fmt, ...)
+#if defined(__GNUC__)
+	__attribute__((format(printf, 3, 4)))
+#endif
+	;
+
+/* ------------------------------------------------------------------------ */
+/* muscle.c -- Millard 2012 curves and the rigid-tendon muscle force          */
+/* ------------------------------------------------------------------------ */
+
+/* Curve and muscle-wide parameters, with OpenSim's names in the comments.
+ * sim_curve_params_default() fills the defaults of algorithms.md §3 for the
+ * damped / rigid-tendon configuration (fL minimum 0, fV end slopes 0). */
+struct sim_curve_params {
+	double fl_min_len;       /* min_norm_active_fiber_length, 0.4441 */
+	double fl_transition;    /* transition_norm_fiber_length, 0.73 */
+	double fl_max_len;       /* max_norm_active_fiber_length, 1.8123 */
+	double fl_shallow_slope; /* shallow_ascending_slope, 0.8616 */
+	double fl_min_value;     /* minimum_value, 0 (rigid/damped) */
+	double fv_conc_slope_vmax;  /* concentric_slope_at_vmax, 0 */
+	double fv_conc_slope_near;  /* concentric_slope_near_vmax, 0.25 */
+	double fv_iso_slope;        /* isometric_slope, 5 */
+	double fv_ecc_slope_vmax;   /* eccentric_slope_at_vmax, 0 */
+	double fv_ecc_slope_near;   /* eccentric_slope_near_vmax, 0.15 */
+	double fv_ecc_multiplier;   /* max_eccentric_velocity_force_multiplier, 1.4 */
+	double fv_conc_curviness;   /* concentric_curviness, 0.6 */
+	double fv_ecc_curviness;    /* eccentric_curviness, 0.9 */
+	double fpe_strain_zero;     /* strain_at_zero_force, 0 */
+	double fpe_strain_one;      /* strain_at_one_norm_force, 0.7 */
+	double fse_strain_one;      /* tendon strain_at_one_norm_force, 0.049 */
+	double vmax;                /* max_contraction_velocity, 10 l_opt/s */
+	double fiber_damping;       /* fiber_damping beta, 0.1 */
+	double max_pennation;       /* maximum_pennation_angle, acos(0.1) */
+	double min_activation;      /* minimum_activation, 0.01 */
+	double tau_act;             /* activation_time_constant, 0.010 s */
+	double tau_deact;           /* deactivation_time_constant, 0.040 s */
+};
+
+void sim_curve_params_default(struct sim_curve_params *p);
+/* 0, or SIM_EINVAL naming the first parameter out of its domain. */
+int sim_curve_params_validate(const struct sim_curve_params *p, char *err);
+
+/* The four curves built from the parameters (quintic Bezier corner
+ * segments, C2, linear extrapolation with the end slopes). Opaque. */
+struct sim_curves;
+
+struct sim_curves *sim_curves_new(const struct sim_curve_params *p, char *err);
+void sim_curves_free(struct sim_curves *c);
+const struct sim_curve_params *sim_curves_params(const struct sim_curves *c);
+
+/* Each returns the curve value; if dydx is not NULL the slope goes there. */
+double sim_curve_fl(const struct sim_curves *c, double lnorm, double *dydx);
+double sim_curve_fv(const struct sim_curves *c, double vnorm, double *dydx);
+double sim_curve_fpe(const struct sim_curves *c, double lnorm, double *dydx);
+double sim_curve_fse(const struct sim_curves *c, double ltnorm, double *dydx);
+
+/* The muscle's own parameters (one muscle-tendon unit). */
+struct sim_muscle_params {
+	double fmax;      /* max_isometric_force, N */
+	double lopt;      /* optimal_fiber_length, m */
+	double lts;       /* tendon_slack_length, m */
+	double pennation; /* pennation_angle_at_optimal, rad */
+};
+
+/* Rigid-tendon Millard muscle at path length lmt (m), lengthening velocity
+ * vmt (m/s).  The tendon force is linear in the activation a:
+ *   force = a * active + passive   (floored at 0),
+ * with active = Fmax fL fV cos(phi) and passive = Fmax (fPE + beta v~) cos(phi). */
+struct sim_muscle_eval {
+	double lm_norm;   /* fibre length / l_opt */
+	double vm_norm;   /* fibre velocity / (l_opt vmax), lengthening > 0 */
+	double cos_penn;  /* cos of the pennation angle */
+	double fl, fv, fpe;
+	double active;    /* N along the tendon at a = 1, excluding passive */
+	double passive;   /* N along the tendon, passive + damping */
+};
+
+void sim_muscle_eval(const struct sim_curves *c, const struct sim_muscle_params *mp,
+		     double lmt, double vmt, struct sim_muscle_eval *out);
+/* a * e->active + e->passive, floored at 0 as Millard's rigid tendon is. */
+double sim_muscle_force(const struct sim_muscle_eval *e, double a);
+/* First-order activation dynamics da/dt for excitation u (algorithms.md §3.6). */
+double sim_activation_deriv(const struct sim_curve_params *p, double a, double u);
+
+/* ------------------------------------------------------------------------ */
+/* model.c -- the project's model format (JSON), loading, checks, kinematics  */
+/* ------------------------------------------------------------------------ */
+
+#define SIM_NAME_LEN 48
+#define SIM_MAX_PATH 8     /* path points per muscle */
+#define SIM_MAX_COORDS 12  /* master coordinates */
+
+enum sim_joint_kind {
+	SIM_JOINT_ROOT = 0, /* ground -> torso, 6 dof, motion prescribed */
+	SIM_JOINT_WELD,     /* rigid */
+	SIM_JOINT_GIMBAL,   /* three rotations, each driven by a master coordinate */
+};
+
+enum sim_group { SIM_GROUP_FLEXOR = 0, SIM_GROUP_EXTENSOR = 1 };
+
+struct sim_body {
+	char name[SIM_NAME_LEN];
+	double mass;       /* kg */
+	double com[3];     /* m, in the body frame */
+	double inertia[6]; /* Ixx Iyy Izz Ixy Ixz Iyz about the COM, kg m^2 */
+};
+
+/* A joint connects a frame on the parent (location and body-fixed x-y-z
+ * orientation in the parent body) to a frame on the child.  A gimbal joint
+ * rotates the child frame about axes[0], then the new axes[1], then the new
+ * axes[2] (body-fixed sequence; the axes must form a right-handed orthonormal
+ * set, e.g. z, x, y for the HYOID model).  Rotation k is
+ * ratio[k] * (value of master coordinate coord[k]); coord[k] = -1 locks it at
+ * 0.  A linear rotational spring-damper (the model's bushing) acts on each
+ * rotation: torque = -stiffness[k] * angle - damping[k] * rate. */
+struct sim_joint {
+	char name[SIM_NAME_LEN];
+	enum sim_joint_kind kind;
+	int parent;            /* body index, -1 = ground */
+	int child;             /* body index */
+	double parent_loc[3], parent_ori[3];
+	double child_loc[3], child_ori[3];
+	double axes[3][3];     /* gimbal only */
+	int coord[3];          /* gimbal only */
+	double ratio[3];       /* gimbal only */
+	double stiffness[3];   /* N m / rad, gimbal only */
+	double damping[3];     /* N m s / rad, gimbal only */
+};
+
+struct sim_coord {
+	char name[SIM_NAME_LEN];
+	double range[2];       /* rad, [min, max] */
+};
+
+struct sim_path_point {
+	int body;
+	double p[3];           /* m, in the body frame */
+};
+
+struct sim_muscle {
+	char name[SIM_NAME_LEN];
+	struct sim_muscle_params mp;
+	enum sim_group group;
+	int npts;
+	struct sim_path_point pts[SIM_MAX_PATH];
+};
+
+/* A whole model. Bodies are listed parents first; joints[i] has child body i
+ * for every body (so njoints == nbodies), joints[0] is the root. */
+struct sim_model {
+	char name[SIM_NAME_LEN];
+	char *attribution;     /* heap, may be NULL: where the figures come from */
+	double gravity[3];     /* m/s^2 in ground */
+	int nbodies;
+	struct sim_body *bodies;     /* heap */
+	struct sim_joint *joints;    /* heap, nbodies entries */
+	int ncoords;
+	struct sim_coord coords[SIM_MAX_COORDS];
+	int nmuscles;
+	struct sim_muscle *muscles;  /* heap */
+	struct sim_curve_params curves;
+	int head_body;         /* the skull: HBE is welded to it, C0-C1 is its origin */
+	int base_joint;        /* the T1-C7 joint */
+	double stature_m;      /* stature of the person the geometry represents */
+	double body_mass_kg;   /* that person's body mass */
+};
+
+/* Parse / load / save the JSON form (models/README.md documents it). */
+struct sim_model *sim_model_parse(const char *json, size_t len, char *err);
+struct sim_model *sim_model_load(const char *path, char *err);
+/* JSON text of the model; free with free(). NULL on allocation failure. */
+char *sim_model_to_json(const struct sim_model *m);
+int sim_model_save(const struct sim_model *m, const char *path, char *err);
+/* Deep copy; NULL on allocation failure. */
+struct sim_model *sim_model_dup(const struct sim_model *m);
+void sim_model_free(struct sim_model *m);
+/* Structural and physical checks (indices, masses, inertia triangle
+ * inequality, axes, ranges, muscle parameters); names the field. */
+int sim_model_validate(const struct sim_model *m, char *err);
+int sim_model_find_body(const struct sim_model *m, const char *name);
+int sim_model_find_coord(const struct sim_model *m, const char *name);
+int sim_model_find_muscle(const struct sim_model *m, const char *name);
+double sim_model_total_mass(const struct sim_model *m);
+/* Pose of every body in ground for master coordinate values q (ncoords
+ * values; NULL = all 0) with the root frame at the ground origin and
+ * unrotated: R[i] row-major 3x3 (body -> ground), p[i] body origin in
+ * ground.  Arrays of nbodies entries owned by the caller.  This is plain C
+ * forward kinematics, independent of the Simbody bridge. */
+void sim_model_pose(const struct sim_model *m, const double *q, double (*R)[9], double (*p)[3]);
+/* Path length of muscle k in a pose from sim_model_pose(). */
+double sim_model_path_length(const struct sim_model *m, int k, const double (*R)[9], const double (*p)[3]);
+/* dL/dtheta (m/rad) of muscle k about rotation `axis` (0..2) of gimbal joint
+ * j at pose q (NULL = neutral), by central differences of the level angle. */
+double sim_model_level_dldtheta(const struct sim_model *m, int k, int j, int axis, const double *q);
+
+/* ------------------------------------------------------------------------ */
+/* osim.c -- importer for the subset of OpenSim 4 .osim that HYOID uses       */
+/* ------------------------------------------------------------------------ */
+
+#define SIM_OSIM_MAX_UNSCALE 32
+
+struct sim_osim_options {
+	const char *name;      /* model name to record, NULL = the file's */
+	int nunscale;
+	struct {
+		char body[SIM_NAME_LEN]; /* body name, or "cerv*"-style prefix glob */
+		double factor;           /* body-local translations are divided by it */
+	} unscale[SIM_OSIM_MAX_UNSCALE];
+	double vertebra_gyration_m; /* radius of gyration replacing invalid
+				       vertebral inertias (0 = keep the file's) */
+	double stature_m, body_mass_kg; /* the person the geometry represents */
+};
+
+struct sim_model *sim_osim_import(const char *path, const struct sim_osim_options *o, char *err);
+
+/* ------------------------------------------------------------------------ */
+/* hbe.c -- headborne equipment and subjects                                  */
+/* ------------------------------------------------------------------------ */
+
+/* Headborne equipment: a rigid body welded to the skull. com_m is relative
+ * to the head's centre of mass in the skull frame; inertia about its own COM. */
+struct sim_hbe {
+	double mass_kg;
+	double com_m[3];
+	double inertia_kgm2[6]; /* Ixx Iyy Izz Ixy Ixz Iyz */
+};
+
+#define SIM_HBE_GYRATION_M 0.075 /* radius of gyration of the default inertia */
+
+/* Inertia estimate from mass alone: m k^2 on each axis, k = SIM_HBE_GYRATION_M. */
+void sim_hbe_default_inertia(double mass_kg, double inertia[6]);
+/* 0 or SIM_EINVAL naming "hbe.mass_kg", "hbe.com_m[1]", "hbe.inertia_kgm2"... */
+int sim_hbe_validate(const struct sim_hbe *h, char *err);
+/* Combine the head body and the HBE into one body: total mass, combined
+ * centre of mass, inertia about it by the parallel-axis theorem. */
+void sim_hbe_compose(const struct sim_body *head, const struct sim_hbe *h, struct sim_body *out);
+/* Magnitude of the HBE's weight moment about C0-C1 (the skull origin) in
+ * the neutral upright posture, N cm. */
+double sim_hbe_weight_moment_Ncm(const struct sim_model *m, const struct sim_hbe *h);
+
+struct sim_hbe_preset {
+	char id[SIM_NAME_LEN];
+	char label[96];
+	char source[512];
+	struct sim_hbe hbe;
+};
+
+/* Load models/hbe.json; *out is a heap array of *n presets, free() it. */
+int sim_hbe_presets_load(const char *path, struct sim_hbe_preset **out, int *n, char *err);
+const struct sim_hbe_preset *sim_hbe_preset_find(const struct sim_hbe_preset *p, int n, const char *id);
+
+enum sim_sex { SIM_FEMALE = 0, SIM_MALE = 1 };
+
+/* A subject: how the base model is scaled to one person. */
+struct sim_subject {
+	char id[SIM_NAME_LEN];  /* "female50" */
+	enum sim_sex sex;
+	double stature_m, mass_kg;
+	double extensor_scale;  /* Fmax multipliers at the 50th percentile */
+	double flexor_scale;
+};
+
+/* Load models/subjects.json; heap array, free() it. */
+int sim_subjects_load(const char *path, struct sim_subject **out, int *n, char *err);
+const struct sim_subject *sim_subject_find(const struct sim_subject *s, int n, enum sim_sex sex);
+int sim_sex_parse(const char *s, enum sim_sex *out);
+const char *sim_sex_name(enum sim_sex s);
+/* New model: the base geometrically scaled by stature / base stature
+ * (lengths, path points, l_opt, l_ts), masses by mass / base mass
+ * (distribution preserved), inertias by mass ratio * length ratio^2.
+ * Fmax is left as in the base. */
+struct sim_model *sim_subject_scale(const struct sim_model *base, double stature_m, double mass_kg, char *err);
+/* Multiply Fmax of the extensor and flexor groups in place. */
+void sim_model_scale_strength(struct sim_model *m, double extensor, double flexor);
+
+/* ------------------------------------------------------------------------ */
+/* mbs.cpp -- the Simbody bridge (the only C++ in HTAT)                       */
+/* ------------------------------------------------------------------------ */
+
+struct sim_mbs;
+
+/* Torso motion: pose of the root joint's child frame (at T1) in ground as
+ * q = {rot about z, x, y (body-fixed, rad), x, y, z (m)}, with qd and qdd. */
+typedef void (*sim_torso_fn)(double t, double q[6], double qd[6], double qdd[6], void *ud);
+
+/* Build the multibody system for a model with an optional HBE (NULL = none)
+ * welded to the head.  The torso is held at the zero pose until
+ * sim_mbs_set_torso() is called. */
+struct sim_mbs *sim_mbs_new(const struct sim_model *m, const struct sim_hbe *hbe, char *err);
+void sim_mbs_free(struct sim_mbs *b);
+/* fn may be NULL (zero pose); fn and ud must outlive b. */
+void sim_mbs_set_torso(struct sim_mbs *b, sim_torso_fn fn, void *ud);
+int sim_mbs_ncoords(const struct sim_mbs *b);
+int sim_mbs_nmuscles(const struct sim_mbs *b);
+/* Cervical (gimbal) joints, base first: their model joint indices. */
+int sim_mbs_njoints(const struct sim_mbs *b);
+int sim_mbs_joint_index(const struct sim_mbs *b, int k);
+
+/* Set time, master coordinates q and their rates u; everything below
+ * refers to this state until the next call. */
+int sim_mbs_set_state(struct sim_mbs *b, double t, const double *q, const double *u, char *err);
+/* Path lengths (m) and lengthening velocities (m/s) of every muscle. */
+void sim_mbs_muscle_lengths(struct sim_mbs *b, double *len, double *vel);
+/* Moment arms about the master coordinates, R[i*nmuscles + k] = -dL_k/dq_i. */
+void sim_mbs_moment_arms(struct sim_mbs *b, double *R);
+/* Moment arms about each cervical joint's three rotations (in joint order,
+ * axes[0..2]), R[(3*j + a)*nmuscles + k]. */
+void sim_mbs_joint_moment_arms(struct sim_mbs *b, double *R);
+/* Mass matrix of the master coordinates (ncoords^2, row-major). */
+void sim_mbs_mass_matrix(struct sim_mbs *b, double *M);
+/* Bias forces h such that M qdd = R f + tau - h: Coriolis, gravity, the
+ * torso's prescribed acceleration and the bushings. */
+void sim_mbs_bias(struct sim_mbs *b, double *h);
+/* Forward dynamics with muscle tensions f (N, may be NULL = 0) and
+ * generalised forces tau on the masters (may be NULL): qdd (ncoords). */
+int sim_mbs_forward(struct sim_mbs *b, const double *f, const double *tau, double *qdd, char *err);
+/* Joint reactions at every cervical joint for tensions f and master forces
+ * tau with accelerations from forward dynamics: the force and moment the
+ * joint applies to its child at the child-side joint centre, as
+ * {Fx,Fy,Fz,Mx,My,Mz}. in_ground and in_child (either may be NULL) get
+ * njoints*6 values, expressed in ground and in the child body frame. */
+int sim_mbs_reactions(struct sim_mbs *b, const double *f, const double *tau,
+		      double *in_ground, double *in_child, char *err);
+/* Total mass and centre of mass in ground of all bodies (HBE included). */
+void sim_mbs_mass_properties(struct sim_mbs *b, double *mass, double com[3]);
+/* A point fixed on model body `body` (or -1 for the HBE centre of mass), in ground. */
+void sim_mbs_station(struct sim_mbs *b, int body, const double p[3], double out[3]);
+
+/* ------------------------------------------------------------------------ */
+/* strength.c -- maximal isometric neck strength about T1-C7                  */
+/* ------------------------------------------------------------------------ */
+
+struct sim_strength_ctx;
+
+struct sim_strength {
+	double extension_Nm, flexion_Nm;
+	double extensor_scale, flexor_scale;
+};
+
+/* Precompute the linear program for a model at the neutral posture. */
+struct sim_strength_ctx *sim_strength_new(const struct sim_model *m, char *err);
+void sim_strength_free(struct sim_strength_ctx *c);
+/* Strengths with Fmax of the groups multiplied by the scales and the
+ * available fractions m_a (1 = fresh; M_A = 1 - M_F of the fatigue model). */
+int sim_strength_eval(struct sim_strength_ctx *c, double extensor_scale, double flexor_scale,
+		      double ma_extensor, double ma_flexor, struct sim_strength *out, char *err);
+/* Find the scales that give the target strengths (relative tolerance tol). */
+int sim_strength_fit(struct sim_strength_ctx *c, double target_ext, double target_flex,
+		     double ma_extensor, double ma_flexor, double tol,
+		     struct sim_strength *out, char *err);
+
+enum sim_direction { SIM_EXTENSION = 0, SIM_FLEXION = 1 };
+/* Population target strength (N m) of a sex and direction at a percentile
+ * (5..95): mean * (1 + z_p * CV), model-data.md §4. */
+double sim_strength_target(enum sim_sex sex, enum sim_direction d, double percentile);
+
+/* Fatigue levels: none, mild, moderate, severe = 100, 83, 67, 50 % of
+ * baseline strength; f (initial M_F) per group from a sensitivity analysis. */
+#define SIM_NFATIGUE 4
+enum sim_fatigue_level { SIM_FATIGUE_NONE = 0, SIM_FATIGUE_MILD, SIM_FATIGUE_MODERATE, SIM_FATIGUE_SEVERE };
+extern const double sim_fatigue_strength_fraction[SIM_NFATIGUE];
+int sim_fatigue_parse(const char *s, enum sim_fatigue_level *out);
+const char *sim_fatigue_name(enum sim_fatigue_level l);
+
+struct sim_fatigue_group_fit {
+	double slope, intercept; /* strength fraction = intercept + slope * f */
+	double r2;
+	double f[SIM_NFATIGUE];  /* initial M_F for each level */
+};
+struct sim_fatigue_table {
+	struct sim_fatigue_group_fit extensor, flexor; /* one per sex in the file */
+};
+/* Sensitivity analysis for a subject's scales: f from 0 to 0.75
+ * (extensors) / 0.70 (flexors) in steps of 0.05, linear regression,
+ * inverted at the level fractions. */
+int sim_fatigue_table_derive(struct sim_strength_ctx *c, double extensor_scale, double flexor_scale,
+			     struct sim_fatigue_table *out, char *err);
+/* Load the table of one sex from models/fatigue_levels.json. */
+int sim_fatigue_table_load(const char *path, enum sim_sex sex, struct sim_fatigue_table *out, char *err);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* HTAT_SIM_H */

@@ -1,0 +1,50 @@
+#!/bin/sh
+# run.sh -- run every test of HTAT and print one summary line.
+#
+# Each C test binary (cmocka, TAP output) and each shell test (tests/cli/*.sh,
+# which print TAP "ok"/"not ok" lines themselves) runs in its own process with
+# a time limit; its output is shown only when something in it failed.
+# The last line is "N passed, N failed"; the exit status is 0 only when
+# nothing failed.  Usage: tests/run.sh BUILD_DIR
+set -u
+BUILD=${1:-build}
+TIMEOUT=${HTAT_TEST_TIMEOUT:-600}
+export HTAT_SIM="$BUILD/htat-sim"
+export CMOCKA_MESSAGE_OUTPUT=TAP
+pass=0
+fail=0
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+
+run_one() {
+	name=$1
+	shift
+	start=$(date +%s)
+	timeout "$TIMEOUT" "$@" >"$log" 2>&1
+	rc=$?
+	p=$(grep -c '^ok ' "$log")
+	f=$(grep -c '^not ok ' "$log")
+	if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then
+		f=1 # crashed, timed out or failed outside a test case
+	fi
+	pass=$((pass + p))
+	fail=$((fail + f))
+	el=$(($(date +%s) - start))
+	if [ "$f" -gt 0 ]; then
+		echo "FAIL $name ($p passed, $f failed, exit $rc, ${el}s)"
+		sed 's/^/    /' "$log"
+	else
+		echo "ok   $name ($p passed, ${el}s)"
+	fi
+}
+
+for t in $(find "$BUILD/tests" -type f -perm -u+x -name 'test_*' 2>/dev/null | sort); do
+	run_one "${t#"$BUILD"/}" "$t"
+done
+for t in tests/cli/*.sh; do
+	[ -f "$t" ] || continue
+	run_one "$t" sh "$t"
+done
+
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]
