@@ -15,9 +15,11 @@ PREFIX  ?= /usr/local
 CC      ?= cc
 CXX     ?= c++
 
-PKGS    := simbody jansson libxml-2.0 gsl nlopt
-PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
-PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lglpk -lm
+PKGS    := jansson libxml-2.0 gsl nlopt
+PKG_CFLAGS := $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(PKGS) 2>/dev/null))
+# Simbody's own flags (C++ only; its -std is replaced by ours)
+SIMBODY_CFLAGS := $(filter-out -std=%,$(patsubst -I%,-isystem %,$(shell pkg-config --cflags simbody 2>/dev/null)))
+PKG_LIBS   := $(shell pkg-config --libs simbody $(PKGS) 2>/dev/null) -lglpk -lm
 CMOCKA_CFLAGS := $(shell pkg-config --cflags cmocka 2>/dev/null)
 CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null)
 
@@ -37,7 +39,7 @@ endif
 MODELS_DIR := $(abspath models)
 CPPFLAGS += -Icore -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
 CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS)
-CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(PKG_CFLAGS)
+CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
 LDFLAGS  += $(LDSAN)
 
 ifeq ($(V),1)
@@ -49,7 +51,7 @@ endif
 CORE_SRC   := core/sim_err.c core/muscle.c core/model.c core/osim.c core/hbe.c \
               core/strength.c
 CORE_CXX   := core/mbs.cpp
-DAEMON_SIM := daemon/htat-sim.c daemon/cli.c
+DAEMON_SIM := daemon/htat-sim.c
 
 CORE_OBJ   := $(CORE_SRC:%.c=$(BUILD)/obj/%.o) $(CORE_CXX:%.cpp=$(BUILD)/obj/%.o)
 SIM_OBJ    := $(DAEMON_SIM:%.c=$(BUILD)/obj/%.o)

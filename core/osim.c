@@ -1175,8 +1175,13 @@ static int neutral_lengths(const struct sim_model *m, double *L)
 	return 0;
 }
 
-/* Flexor or extensor by the first level above the base that the muscle
- * crosses, about that level's +-z rotation (positive z = extension). */
+/* Flexor or extensor (DESIGN.md §3.3): by the sign of the moment arm about
+ * T1-C7 flexion at the neutral posture for a muscle that crosses T1-C7.  A
+ * muscle that does not cross it (hyoids, sub-occipitals, longus capitis...)
+ * is classed by its moment arm about flexion of the whole neck: every
+ * flexion-extension master moved together, i.e. the sum over the levels of
+ * ratio * dL/dtheta about each level's +-z rotation (positive z = extension,
+ * so a flexor lengthens with +z). */
 static void classify(struct sim_model *m)
 {
 	int chain[64], n = 0;
@@ -1186,7 +1191,7 @@ static void classify(struct sim_model *m)
 			break;
 	}
 	for (int k = 0; k < m->nmuscles; k++) {
-		m->muscles[k].group = SIM_GROUP_EXTENSOR;
+		double base = 0, whole = 0;
 		for (int i = n - 1; i >= 0; i--) {
 			const struct sim_joint *j = &m->joints[chain[i]];
 			int a = -1;
@@ -1197,13 +1202,14 @@ static void classify(struct sim_model *m)
 					a = c;
 			if (a < 0)
 				continue;
-			double dl = sim_model_level_dldtheta(m, k, chain[i], a, NULL);
-			if (fabs(dl) > GROUP_DLDTHETA) {
-				if (dl * j->axes[a][2] > 0)
-					m->muscles[k].group = SIM_GROUP_FLEXOR;
-				break;
-			}
+			double dl = sim_model_level_dldtheta(m, k, chain[i], a, NULL) * j->axes[a][2];
+			if (chain[i] == m->base_joint)
+				base = dl;
+			if (j->coord[a] >= 0)
+				whole += j->ratio[a] * dl;
 		}
+		double d = fabs(base) > GROUP_DLDTHETA ? base : whole;
+		m->muscles[k].group = d > 0 ? SIM_GROUP_FLEXOR : SIM_GROUP_EXTENSOR;
 	}
 }
 

@@ -362,6 +362,10 @@ void sim_mbs_moment_arms(struct sim_mbs *b, double *R);
 /* Moment arms about each cervical joint's three rotations (in joint order,
  * axes[0..2]), R[(3*j + a)*nmuscles + k]. */
 void sim_mbs_joint_moment_arms(struct sim_mbs *b, double *R);
+/* Generalised forces on each cervical joint's three rotations (same layout
+ * as sim_mbs_joint_moment_arms, 3*njoints values) of a force F (N, in
+ * ground) applied at point p fixed on model body `body`. */
+void sim_mbs_joint_point_force(struct sim_mbs *b, int body, const double p[3], const double F[3], double *g);
 /* Mass matrix of the master coordinates (ncoords^2, row-major). */
 void sim_mbs_mass_matrix(struct sim_mbs *b, double *M);
 /* Bias forces h such that M qdd = R f + tau - h: Coriolis, gravity, the
@@ -421,14 +425,19 @@ const char *sim_fatigue_name(enum sim_fatigue_level l);
 struct sim_fatigue_group_fit {
 	double slope, intercept; /* strength fraction = intercept + slope * f */
 	double r2;
-	double f[SIM_NFATIGUE];  /* initial M_F for each level */
+	double f_regression[SIM_NFATIGUE]; /* the line inverted at each level */
+	double f[SIM_NFATIGUE];  /* initial M_F for each level: the inverses
+				    refined with both groups fatigued (1e-7) */
 };
 struct sim_fatigue_table {
 	struct sim_fatigue_group_fit extensor, flexor; /* one per sex in the file */
 };
 /* Sensitivity analysis for a subject's scales: f from 0 to 0.75
  * (extensors) / 0.70 (flexors) in steps of 0.05, linear regression,
- * inverted at the level fractions. */
+ * inverted at the level fractions; the inverses are then refined together
+ * on the strength with both groups fatigued (the LP's strength is piecewise
+ * linear in f and couples the groups, so the straight line alone is off by
+ * up to about 2.5 %). */
 int sim_fatigue_table_derive(struct sim_strength_ctx *c, double extensor_scale, double flexor_scale,
 			     struct sim_fatigue_table *out, char *err);
 /* Load the table of one sex from models/fatigue_levels.json. */

@@ -13,6 +13,7 @@ export HTAT_SIM="$BUILD/htat-sim"
 export CMOCKA_MESSAGE_OUTPUT=TAP
 pass=0
 fail=0
+skip=0
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 
@@ -22,19 +23,23 @@ run_one() {
 	start=$(date +%s)
 	timeout "$TIMEOUT" "$@" >"$log" 2>&1
 	rc=$?
-	p=$(grep -c '^ok ' "$log")
+	# TAP: "ok N - name # SKIP reason" is a skip, not a pass
+	s=$(grep -c '^ok .*# SKIP' "$log")
+	p=$(($(grep -c '^ok ' "$log") - s))
 	f=$(grep -c '^not ok ' "$log")
 	if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then
 		f=1 # crashed, timed out or failed outside a test case
 	fi
 	pass=$((pass + p))
 	fail=$((fail + f))
+	skip=$((skip + s))
 	el=$(($(date +%s) - start))
 	if [ "$f" -gt 0 ]; then
 		echo "FAIL $name ($p passed, $f failed, exit $rc, ${el}s)"
 		sed 's/^/    /' "$log"
 	else
-		echo "ok   $name ($p passed, ${el}s)"
+		if [ "$s" -gt 0 ]; then echo "ok   $name ($p passed, $s skipped, ${el}s)"; else echo "ok   $name ($p passed, ${el}s)"; fi
+		grep '^ok .*# SKIP' "$log" | sed 's/^/    /' || true
 	fi
 }
 
@@ -46,5 +51,9 @@ for t in tests/cli/*.sh; do
 	run_one "$t" sh "$t"
 done
 
-echo "$pass passed, $fail failed"
+if [ "$skip" -gt 0 ]; then
+	echo "$pass passed, $fail failed, $skip skipped"
+else
+	echo "$pass passed, $fail failed"
+fi
 [ "$fail" -eq 0 ]

@@ -279,7 +279,7 @@ static void test_hyoid_import(void **state)
 	static const char *const ext[] = {"semi_cap_sklc5", "semi_cap_sklthx", "semi_cerv_c3thx", "splen_cap_sklc6",
 					   "splen_cap_sklthx", "splen_cerv_c3thx", "levator_scap", "rectcap_post_maj"};
 	static const char *const flx[] = {"stern_mast", "cleid_mast", "Sterno_hyoid", "SternoThyroid", "Geniohyoid",
-					   "scalenus_ant"};
+					   "scalenus_ant", "long_cap_sklc4", "long_col_c1c5"};
 	int nflex = 0;
 	for (size_t i = 0; i < sizeof(ext) / sizeof(ext[0]); i++)
 		for (int side = 0; side < 2; side++) {
@@ -312,7 +312,7 @@ static void test_hyoid_import(void **state)
 		for (int k = 0; k < m->nmuscles; k++)
 			print_message("# %-22s %s\n", m->muscles[k].name,
 				      m->muscles[k].group == SIM_GROUP_FLEXOR ? "flexor" : "extensor");
-	assert_int_equal(nflex, 38);
+	assert_int_equal(nflex, 42);
 
 	/* l_opt and l_ts follow the path length back to orig2018's values */
 	int sm = sim_model_find_muscle(m, "stern_mast"), dp = sim_model_find_muscle(m, "digastric_post");

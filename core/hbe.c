@@ -1,0 +1,372 @@
+/*
+ * hbe.c -- headborne equipment and subjects.
+ *
+ * The HBE's checks, its default inertia, its composition with the head and
+ * its weight moment about C0-C1; the HBE presets and subjects files
+ * (models/hbe.json, models/subjects.json); and the scaling of the base model
+ * to a subject's stature and body mass.  Pure computation on structs: no
+ * Simbody, nothing global; files are only read here, never written.
+ */
+#include "sim.h"
+
+#include <jansson.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Limits of a plausible HBE. They catch unit mistakes (grams, centimetres)
+ * rather than encode any equipment standard. */
+#define HBE_MAX_MASS_KG 10.0
+#define HBE_MAX_OFFSET_M 0.5
+#define HBE_MAX_INERTIA 1.0
+
+void sim_hbe_default_inertia(double mass_kg, double inertia[6])
+{
+	double i = mass_kg * SIM_HBE_GYRATION_M * SIM_HBE_GYRATION_M;
+	inertia[0] = inertia[1] = inertia[2] = i;
+	inertia[3] = inertia[4] = inertia[5] = 0;
+}
+
+int sim_hbe_validate(const struct sim_hbe *h, char *err)
+{
+	if (!isfinite(h->mass_kg) || h->mass_kg < 0 || h->mass_kg > HBE_MAX_MASS_KG)
+		return sim_error(err, SIM_EINVAL, "hbe.mass_kg: must be between 0 and %g kg", HBE_MAX_MASS_KG);
+	for (int i = 0; i < 3; i++) {
+		if (!isfinite(h->com_m[i]) || fabs(h->com_m[i]) > HBE_MAX_OFFSET_M)
+			return sim_error(err, SIM_EINVAL, "hbe.com_m[%d]: must be within +-%g m of the head's centre of mass",
+					 i, HBE_MAX_OFFSET_M);
+	}
+	const double *I = h->inertia_kgm2;
+	for (int i = 0; i < 6; i++) {
+		if (!isfinite(I[i]) || fabs(I[i]) > HBE_MAX_INERTIA)
+			return sim_error(err, SIM_EINVAL, "hbe.inertia_kgm2[%d]: must be finite and below %g kg m^2", i,
+					 HBE_MAX_INERTIA);
+	}
+	for (int i = 0; i < 3; i++) {
+		if (I[i] < 0)
+			return sim_error(err, SIM_EINVAL, "hbe.inertia_kgm2[%d]: moments of inertia must be >= 0", i);
+	}
+	/* Principal-moment triangle inequality, with a tolerance for rounding. */
+	double tol = 1e-12 + 1e-9 * (I[0] + I[1] + I[2]);
+	if (I[0] + I[1] + tol < I[2] || I[1] + I[2] + tol < I[0] || I[0] + I[2] + tol < I[1])
+		return sim_error(err, SIM_EINVAL, "hbe.inertia_kgm2: violates the triangle inequality");
+	return 0;
+}
+
+/* Inertia (about the COM, 6 components) as a symmetric 3x3. */
+static void inertia_mat(const double I[6], double M[3][3])
+{
+	M[0][0] = I[0], M[1][1] = I[1], M[2][2] = I[2];
+	M[0][1] = M[1][0] = I[3];
+	M[0][2] = M[2][0] = I[4];
+	M[1][2] = M[2][1] = I[5];
+}
+
+/* Add the parallel-axis term of mass m displaced by d to M. */
+static void parallel_axis(double M[3][3], double m, const double d[3])
+{
+	double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+	for (int r = 0; r < 3; r++)
+		for (int c = 0; c < 3; c++)
+			M[r][c] += m * ((r == c ? dd : 0) - d[r] * d[c]);
+}
+
+void sim_hbe_compose(const struct sim_body *head, const struct sim_hbe *h, struct sim_body *out)
+{
+	struct sim_body o = *head;
+	double mh = head->mass, me = h->mass_kg, mt = mh + me;
+	double ce[3], c[3];
+	for (int i = 0; i < 3; i++) {
+		ce[i] = head->com[i] + h->com_m[i];
+		c[i] = mt > 0 ? (mh * head->com[i] + me * ce[i]) / mt : head->com[i];
+	}
+	double Mh[3][3], Me[3][3], dh[3], de[3];
+	inertia_mat(head->inertia, Mh);
+	inertia_mat(h->inertia_kgm2, Me);
+	for (int i = 0; i < 3; i++) {
+		dh[i] = head->com[i] - c[i];
+		de[i] = ce[i] - c[i];
+	}
+	parallel_axis(Mh, mh, dh);
+	parallel_axis(Me, me, de);
+	o.mass = mt;
+	memcpy(o.com, c, sizeof c);
+	o.inertia[0] = Mh[0][0] + Me[0][0];
+	o.inertia[1] = Mh[1][1] + Me[1][1];
+	o.inertia[2] = Mh[2][2] + Me[2][2];
+	o.inertia[3] = Mh[0][1] + Me[0][1];
+	o.inertia[4] = Mh[0][2] + Me[0][2];
+	o.inertia[5] = Mh[1][2] + Me[1][2];
+	*out = o;
+}
+
+double sim_hbe_weight_moment_Ncm(const struct sim_model *m, const struct sim_hbe *h)
+{
+	double (*R)[9] = calloc((size_t)m->nbodies, sizeof *R);
+	double (*p)[3] = calloc((size_t)m->nbodies, sizeof *p);
+	double mom = NAN;
+	if (R != NULL && p != NULL) {
+		sim_model_pose(m, NULL, R, p);
+		const double *Rs = R[m->head_body];
+		const double *hc = m->bodies[m->head_body].com;
+		double l[3], r[3], w[3], M[3];
+		for (int i = 0; i < 3; i++)
+			l[i] = hc[i] + h->com_m[i];
+		for (int i = 0; i < 3; i++) /* lever from C0-C1 (skull origin), in ground */
+			r[i] = Rs[3 * i] * l[0] + Rs[3 * i + 1] * l[1] + Rs[3 * i + 2] * l[2];
+		for (int i = 0; i < 3; i++)
+			w[i] = h->mass_kg * m->gravity[i];
+		M[0] = r[1] * w[2] - r[2] * w[1];
+		M[1] = r[2] * w[0] - r[0] * w[2];
+		M[2] = r[0] * w[1] - r[1] * w[0];
+		mom = 100.0 * sqrt(M[0] * M[0] + M[1] * M[1] + M[2] * M[2]);
+	}
+	free(R);
+	free(p);
+	return mom;
+}
+
+/* ---- files ------------------------------------------------------------- */
+
+/* Read a number array of n entries from obj[key] into out. */
+static int get_vec(json_t *obj, const char *key, double *out, int n, const char *where, char *err)
+{
+	json_t *a = json_object_get(obj, key);
+	if (!json_is_array(a) || (int)json_array_size(a) != n)
+		return sim_error(err, SIM_EINVAL, "%s.%s: must be an array of %d numbers", where, key, n);
+	for (int i = 0; i < n; i++) {
+		json_t *v = json_array_get(a, (size_t)i);
+		if (!json_is_number(v))
+			return sim_error(err, SIM_EINVAL, "%s.%s[%d]: must be a number", where, key, i);
+		out[i] = json_number_value(v);
+	}
+	return 0;
+}
+
+static int get_num(json_t *obj, const char *key, double *out, const char *where, char *err)
+{
+	json_t *v = json_object_get(obj, key);
+	if (!json_is_number(v))
+		return sim_error(err, SIM_EINVAL, "%s.%s: must be a number", where, key);
+	*out = json_number_value(v);
+	return 0;
+}
+
+static int get_str(json_t *obj, const char *key, char *out, size_t len, const char *where, char *err)
+{
+	json_t *v = json_object_get(obj, key);
+	if (!json_is_string(v))
+		return sim_error(err, SIM_EINVAL, "%s.%s: must be a string", where, key);
+	if (json_string_length(v) >= len)
+		return sim_error(err, SIM_EINVAL, "%s.%s: longer than %zu characters", where, key, len - 1);
+	memcpy(out, json_string_value(v), json_string_length(v) + 1);
+	return 0;
+}
+
+static json_t *load_list(const char *path, const char *format, const char *key, char *err, int *rc)
+{
+	json_error_t je;
+	json_t *root = json_load_file(path, JSON_REJECT_DUPLICATES, &je);
+	if (root == NULL) {
+		*rc = sim_error(err, SIM_EPARSE, "%s:%d:%d: %s", path, je.line, je.column, je.text);
+		return NULL;
+	}
+	json_t *f = json_object_get(root, "format");
+	if (!json_is_string(f) || strcmp(json_string_value(f), format) != 0) {
+		*rc = sim_error(err, SIM_EPARSE, "%s: format: expected \"%s\"", path, format);
+		json_decref(root);
+		return NULL;
+	}
+	if (!json_is_array(json_object_get(root, key))) {
+		*rc = sim_error(err, SIM_EPARSE, "%s: %s: must be an array", path, key);
+		json_decref(root);
+		return NULL;
+	}
+	return root;
+}
+
+int sim_hbe_presets_load(const char *path, struct sim_hbe_preset **out, int *n, char *err)
+{
+	int rc = 0;
+	*out = NULL;
+	*n = 0;
+	json_t *root = load_list(path, "htat-hbe/1", "presets", err, &rc);
+	if (root == NULL)
+		return rc;
+	json_t *arr = json_object_get(root, "presets");
+	size_t cnt = json_array_size(arr);
+	struct sim_hbe_preset *p = calloc(cnt ? cnt : 1, sizeof *p);
+	if (p == NULL) {
+		json_decref(root);
+		return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
+	}
+	for (size_t i = 0; i < cnt && rc == 0; i++) {
+		json_t *o = json_array_get(arr, i);
+		char where[64];
+		snprintf(where, sizeof where, "presets[%zu]", i);
+		if (!json_is_object(o)) {
+			rc = sim_error(err, SIM_EPARSE, "%s: %s: must be an object", path, where);
+			break;
+		}
+		if ((rc = get_str(o, "id", p[i].id, sizeof p[i].id, where, err)) != 0 ||
+		    (rc = get_str(o, "label", p[i].label, sizeof p[i].label, where, err)) != 0 ||
+		    (rc = get_str(o, "source", p[i].source, sizeof p[i].source, where, err)) != 0 ||
+		    (rc = get_num(o, "mass_kg", &p[i].hbe.mass_kg, where, err)) != 0 ||
+		    (rc = get_vec(o, "com_m", p[i].hbe.com_m, 3, where, err)) != 0)
+			break;
+		if (json_object_get(o, "inertia_kgm2") != NULL) {
+			if ((rc = get_vec(o, "inertia_kgm2", p[i].hbe.inertia_kgm2, 6, where, err)) != 0)
+				break;
+		} else {
+			sim_hbe_default_inertia(p[i].hbe.mass_kg, p[i].hbe.inertia_kgm2);
+		}
+		char e2[SIM_ERR_LEN];
+		if ((rc = sim_hbe_validate(&p[i].hbe, e2)) != 0) {
+			sim_error(err, SIM_EINVAL, "%s: %s (%s): %s", path, where, p[i].id, e2);
+			break;
+		}
+	}
+	json_decref(root);
+	if (rc != 0) {
+		free(p);
+		return rc < 0 ? rc : SIM_EINVAL;
+	}
+	*out = p;
+	*n = (int)cnt;
+	return 0;
+}
+
+const struct sim_hbe_preset *sim_hbe_preset_find(const struct sim_hbe_preset *p, int n, const char *id)
+{
+	for (int i = 0; i < n; i++)
+		if (strcmp(p[i].id, id) == 0)
+			return &p[i];
+	return NULL;
+}
+
+int sim_sex_parse(const char *s, enum sim_sex *out)
+{
+	if (strcmp(s, "female") == 0)
+		*out = SIM_FEMALE;
+	else if (strcmp(s, "male") == 0)
+		*out = SIM_MALE;
+	else
+		return SIM_EINVAL;
+	return 0;
+}
+
+const char *sim_sex_name(enum sim_sex s) { return s == SIM_MALE ? "male" : "female"; }
+
+int sim_subjects_load(const char *path, struct sim_subject **out, int *n, char *err)
+{
+	int rc = 0;
+	*out = NULL;
+	*n = 0;
+	json_t *root = load_list(path, "htat-subjects/1", "subjects", err, &rc);
+	if (root == NULL)
+		return rc;
+	json_t *arr = json_object_get(root, "subjects");
+	size_t cnt = json_array_size(arr);
+	struct sim_subject *s = calloc(cnt ? cnt : 1, sizeof *s);
+	if (s == NULL) {
+		json_decref(root);
+		return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
+	}
+	for (size_t i = 0; i < cnt && rc == 0; i++) {
+		json_t *o = json_array_get(arr, i);
+		char where[64], sex[16];
+		snprintf(where, sizeof where, "subjects[%zu]", i);
+		if (!json_is_object(o)) {
+			rc = sim_error(err, SIM_EPARSE, "%s: %s: must be an object", path, where);
+			break;
+		}
+		if ((rc = get_str(o, "id", s[i].id, sizeof s[i].id, where, err)) != 0 ||
+		    (rc = get_str(o, "sex", sex, sizeof sex, where, err)) != 0 ||
+		    (rc = get_num(o, "stature_m", &s[i].stature_m, where, err)) != 0 ||
+		    (rc = get_num(o, "mass_kg", &s[i].mass_kg, where, err)) != 0 ||
+		    (rc = get_num(o, "extensor_scale", &s[i].extensor_scale, where, err)) != 0 ||
+		    (rc = get_num(o, "flexor_scale", &s[i].flexor_scale, where, err)) != 0)
+			break;
+		if (sim_sex_parse(sex, &s[i].sex) != 0) {
+			rc = sim_error(err, SIM_EINVAL, "%s: %s.sex: must be \"female\" or \"male\"", path, where);
+			break;
+		}
+		if (!(s[i].stature_m > 0.5 && s[i].stature_m < 2.5) || !(s[i].mass_kg > 20 && s[i].mass_kg < 250) ||
+		    !(s[i].extensor_scale > 0) || !(s[i].flexor_scale > 0)) {
+			rc = sim_error(err, SIM_EINVAL, "%s: %s: stature, mass or scales out of range", path, where);
+			break;
+		}
+	}
+	json_decref(root);
+	if (rc != 0) {
+		free(s);
+		return rc < 0 ? rc : SIM_EINVAL;
+	}
+	*out = s;
+	*n = (int)cnt;
+	return 0;
+}
+
+const struct sim_subject *sim_subject_find(const struct sim_subject *s, int n, enum sim_sex sex)
+{
+	for (int i = 0; i < n; i++)
+		if (s[i].sex == sex)
+			return &s[i];
+	return NULL;
+}
+
+/* ---- scaling ----------------------------------------------------------- */
+
+static void scale3(double v[3], double k)
+{
+	v[0] *= k, v[1] *= k, v[2] *= k;
+}
+
+struct sim_model *sim_subject_scale(const struct sim_model *base, double stature_m, double mass_kg, char *err)
+{
+	if (!(base->stature_m > 0) || !(base->body_mass_kg > 0)) {
+		sim_error(err, SIM_EINVAL, "reference_subject: stature_m and body_mass_kg must be > 0");
+		return NULL;
+	}
+	if (!(stature_m > 0.5 && stature_m < 2.5)) {
+		sim_error(err, SIM_EINVAL, "stature_m: must be between 0.5 and 2.5 m");
+		return NULL;
+	}
+	if (!(mass_kg > 20 && mass_kg < 250)) {
+		sim_error(err, SIM_EINVAL, "mass_kg: must be between 20 and 250 kg");
+		return NULL;
+	}
+	struct sim_model *m = sim_model_dup(base);
+	if (m == NULL) {
+		sim_error(err, SIM_ENOMEM, "model copy: out of memory");
+		return NULL;
+	}
+	double L = stature_m / base->stature_m;
+	double Mr = mass_kg / base->body_mass_kg;
+	for (int i = 0; i < m->nbodies; i++) {
+		struct sim_body *b = &m->bodies[i];
+		struct sim_joint *j = &m->joints[i];
+		b->mass *= Mr;
+		scale3(b->com, L);
+		for (int k = 0; k < 6; k++)
+			b->inertia[k] *= Mr * L * L;
+		scale3(j->parent_loc, L);
+		scale3(j->child_loc, L);
+	}
+	for (int k = 0; k < m->nmuscles; k++) {
+		struct sim_muscle *mu = &m->muscles[k];
+		mu->mp.lopt *= L;
+		mu->mp.lts *= L;
+		for (int i = 0; i < mu->npts; i++)
+			scale3(mu->pts[i].p, L);
+	}
+	m->stature_m = stature_m;
+	m->body_mass_kg = mass_kg;
+	return m;
+}
+
+void sim_model_scale_strength(struct sim_model *m, double extensor, double flexor)
+{
+	for (int k = 0; k < m->nmuscles; k++)
+		m->muscles[k].mp.fmax *= m->muscles[k].group == SIM_GROUP_EXTENSOR ? extensor : flexor;
+}

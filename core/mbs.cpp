@@ -1,0 +1,631 @@
+/*
+ * mbs.cpp -- the Simbody bridge: the multibody system of a neck model.
+ *
+ * This is the only C++ in HTAT; it is reached through the sim_mbs_* calls
+ * declared in sim.h and nothing else in the tree sees Simbody.  It builds,
+ * from a struct sim_model:
+ *   - the torso on a 6-dof Bushing mobilizer whose motion is prescribed
+ *     (Motion::Custom) from a caller's function of time;
+ *   - welded bodies (ribcage, clavicles, scapulae) as Weld mobilizers;
+ *   - every cervical joint as a Gimbal whose frames are turned so that its
+ *     x-y-z body-fixed sequence is the model's axes[0..2] sequence;
+ *   - the coupling of each level's rotations to the master coordinates as
+ *     linear CoordinateCoupler constraints (as OpenSim does), so Simbody's
+ *     constrained dynamics and mobilizer reactions include the coupling;
+ *   - the HBE as a body welded to the skull at its centre of mass;
+ *   - gravity, and one Force::Custom applying the bushings (mobility
+ *     spring-dampers), the reserve torques on the masters and the muscle
+ *     tensions as point forces along their straight-line paths.
+ * The master coordinates are not mobilities: level angle = ratio * master.
+ * The first level of each master (the "primary") carries it: q_master =
+ * theta_primary / ratio_primary.
+ *
+ * It must not: keep global state, throw through the C interface (every
+ * entry point catches), or know about activities, CMC or files.
+ */
+#include "sim.h"
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wignored-qualifiers"
+#include <Simbody.h>
+#pragma GCC diagnostic pop
+
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <vector>
+
+using namespace SimTK;
+
+namespace {
+
+/* A level rotation tied to a master coordinate. */
+struct level_dof {
+	int joint;         /* index into cerv[] */
+	int axis;          /* 0..2 */
+	int master;        /* master coordinate, -1 = locked */
+	double ratio;
+	UIndex u;          /* its generalized speed in the Simbody state */
+	QIndex q;
+};
+
+/* What the custom force applies; owned by sim_mbs, read by NeckForce. */
+struct force_inputs {
+	std::vector<double> f;       /* muscle tensions, N */
+	std::vector<double> tau;     /* master generalized forces, N m */
+	bool bushings = true;
+	bool gravity = true;         /* gravity is a separate element; flag for docs */
+};
+
+} /* namespace */
+
+struct sim_mbs {
+	sim_model *m = nullptr;          /* own copy */
+	sim_hbe hbe{};
+	bool has_hbe = false;
+	MultibodySystem system;
+	SimbodyMatterSubsystem matter{system};
+	GeneralForceSubsystem forces{system};
+	std::vector<MobilizedBody> mobod; /* per model body; invalid for dropped */
+	MobilizedBody hbe_body;
+	MobilizedBody torso;
+	std::vector<int> cerv;           /* model joint indices of the gimbals */
+	std::vector<level_dof> dofs;     /* 3 per cervical joint, in order */
+	std::vector<int> primary;        /* per master: index into dofs */
+	std::vector<double> sumsq;       /* per master: sum of ratio^2 */
+	force_inputs in;
+	sim_torso_fn torso_fn = nullptr;
+	void *torso_ud = nullptr;
+	State state;
+	int nc = 0, nm = 0;
+};
+
+namespace {
+
+Rotation ori_xyz(const double a[3])
+{
+	return Rotation(BodyRotationSequence, a[0], XAxis, a[1], YAxis, a[2], ZAxis);
+}
+
+Transform frame_of(const double loc[3], const double ori[3])
+{
+	return Transform(ori_xyz(ori), Vec3(loc[0], loc[1], loc[2]));
+}
+
+/* Rotation whose columns are the three (right-handed, orthonormal) axes. */
+Rotation axes_frame(const double ax[3][3])
+{
+	Mat33 c;
+	for (int r = 0; r < 3; r++)
+		for (int k = 0; k < 3; k++)
+			c(r, k) = ax[k][r];
+	return Rotation(c, true);
+}
+
+/* Permutation used for the torso: F x,y,z = ground z,x,y. */
+Rotation torso_perm()
+{
+	const double ax[3][3] = {{0, 0, 1}, {1, 0, 0}, {0, 1, 0}};
+	return axes_frame(ax);
+}
+
+/* Model torso q {rz,rx,ry,tx,ty,tz} -> Bushing q {rz,rx,ry,tz,tx,ty}. */
+void torso_to_bushing(const double in[6], Real *out)
+{
+	out[0] = in[0];
+	out[1] = in[1];
+	out[2] = in[2];
+	out[3] = in[5];
+	out[4] = in[3];
+	out[5] = in[4];
+}
+
+class TorsoMotion : public Motion::Custom::Implementation {
+public:
+	explicit TorsoMotion(const sim_mbs *b) : b_(b) {}
+	Motion::Level getLevel(const State &) const override { return Motion::Position; }
+	void calcPrescribedPosition(const State &s, int nq, Real *q) const override
+	{
+		double a[6], ad[6], add[6];
+		eval(s.getTime(), a, ad, add);
+		(void)nq;
+		torso_to_bushing(a, q);
+	}
+	void calcPrescribedPositionDot(const State &s, int nq, Real *qd) const override
+	{
+		double a[6], ad[6], add[6];
+		eval(s.getTime(), a, ad, add);
+		(void)nq;
+		torso_to_bushing(ad, qd);
+	}
+	void calcPrescribedPositionDotDot(const State &s, int nq, Real *qdd) const override
+	{
+		double a[6], ad[6], add[6];
+		eval(s.getTime(), a, ad, add);
+		(void)nq;
+		torso_to_bushing(add, qdd);
+	}
+	void eval(double t, double *a, double *ad, double *add) const
+	{
+		for (int i = 0; i < 6; i++)
+			a[i] = ad[i] = add[i] = 0;
+		if (b_->torso_fn)
+			b_->torso_fn(t, a, ad, add, b_->torso_ud);
+	}
+
+private:
+	const sim_mbs *b_;
+};
+
+class NeckForce : public Force::Custom::Implementation {
+public:
+	explicit NeckForce(const sim_mbs *b) : b_(b) {}
+
+	void calcForce(const State &s, Vector_<SpatialVec> &bodyForces, Vector_<Vec3> &,
+		       Vector &mobilityForces) const override
+	{
+		const sim_mbs &b = *b_;
+		const sim_model &m = *b.m;
+		for (const level_dof &d : b.dofs) {
+			const sim_joint &j = m.joints[b.cerv[d.joint]];
+			double tq = 0;
+			if (b.in.bushings) {
+				double th = s.getQ()[d.q], w = s.getU()[d.u];
+				tq -= j.stiffness[d.axis] * th + j.damping[d.axis] * w;
+			}
+			if (d.master >= 0 && !b.in.tau.empty() && b.sumsq[d.master] > 0)
+				tq += d.ratio * b.in.tau[d.master] / b.sumsq[d.master];
+			mobilityForces[d.u] += tq;
+		}
+		if (b.in.f.empty())
+			return;
+		for (int k = 0; k < m.nmuscles; k++) {
+			double f = b.in.f[k];
+			if (f == 0)
+				continue;
+			const sim_muscle &mu = m.muscles[k];
+			for (int i = 0; i + 1 < mu.npts; i++) {
+				const MobilizedBody &ba = b.mobod[mu.pts[i].body];
+				const MobilizedBody &bb = b.mobod[mu.pts[i + 1].body];
+				Vec3 pa(mu.pts[i].p[0], mu.pts[i].p[1], mu.pts[i].p[2]);
+				Vec3 pb(mu.pts[i + 1].p[0], mu.pts[i + 1].p[1], mu.pts[i + 1].p[2]);
+				Vec3 ga = ba.findStationLocationInGround(s, pa);
+				Vec3 gb = bb.findStationLocationInGround(s, pb);
+				Vec3 dir = gb - ga;
+				double len = dir.norm();
+				if (len < 1e-12)
+					continue;
+				dir /= len;
+				ba.applyForceToBodyPoint(s, pa, f * dir, bodyForces);
+				bb.applyForceToBodyPoint(s, pb, -f * dir, bodyForces);
+			}
+		}
+	}
+	Real calcPotentialEnergy(const State &) const override { return 0; }
+
+private:
+	const sim_mbs *b_;
+};
+
+bool build(sim_mbs *b, char *err)
+{
+	const sim_model &m = *b->m;
+	b->mobod.assign(m.nbodies, MobilizedBody());
+	b->nc = m.ncoords;
+	b->nm = m.nmuscles;
+	b->in.f.assign(m.nmuscles, 0.0);
+	b->in.tau.assign(m.ncoords, 0.0);
+	Force::Gravity(b->forces, b->matter, Vec3(m.gravity[0], m.gravity[1], m.gravity[2]));
+
+	for (int i = 0; i < m.nbodies; i++) {
+		const sim_body &bd = m.bodies[i];
+		const sim_joint &j = m.joints[i];
+		Vec3 com(bd.com[0], bd.com[1], bd.com[2]);
+		Inertia Ic(Vec3(bd.inertia[0], bd.inertia[1], bd.inertia[2]),
+			   Vec3(bd.inertia[3], bd.inertia[4], bd.inertia[5]));
+		Body::Rigid body(MassProperties(bd.mass, com, Ic.shiftFromMassCenter(-com, bd.mass)));
+		MobilizedBody &parent = j.parent < 0 ? b->matter.Ground() : b->mobod[j.parent];
+		if (j.parent >= 0 && !parent.isInSubsystem()) {
+			sim_error(err, SIM_EINVAL, "joints[%d]: parent body not built", i);
+			return false;
+		}
+		Transform XPF = frame_of(j.parent_loc, j.parent_ori);
+		Transform XBM = frame_of(j.child_loc, j.child_ori);
+		switch (j.kind) {
+		case SIM_JOINT_ROOT: {
+			Rotation P = torso_perm();
+			MobilizedBody::Bushing mb(parent, Transform(XPF.R() * P, XPF.p()), body,
+						  Transform(XBM.R() * P, XBM.p()));
+			Motion::Custom(mb, new TorsoMotion(b));
+			b->mobod[i] = mb;
+			b->torso = mb;
+			break;
+		}
+		case SIM_JOINT_WELD:
+			b->mobod[i] = MobilizedBody::Weld(parent, XPF, body, XBM);
+			break;
+		case SIM_JOINT_GIMBAL: {
+			Rotation P = axes_frame(j.axes);
+			MobilizedBody::Gimbal mb(parent, Transform(XPF.R() * P, XPF.p()), body,
+						 Transform(XBM.R() * P, XBM.p()));
+			b->mobod[i] = mb;
+			int jc = (int)b->cerv.size();
+			b->cerv.push_back(i);
+			for (int a = 0; a < 3; a++) {
+				level_dof d;
+				d.joint = jc;
+				d.axis = a;
+				d.master = j.coord[a];
+				d.ratio = j.ratio[a];
+				b->dofs.push_back(d);
+			}
+			break;
+		}
+		default:
+			sim_error(err, SIM_EINVAL, "joints[%d].kind: unknown", i);
+			return false;
+		}
+	}
+	if (b->has_hbe && b->hbe.mass_kg > 0) {
+		const sim_body &head = m.bodies[m.head_body];
+		const sim_hbe &h = b->hbe;
+		Vec3 at(head.com[0] + h.com_m[0], head.com[1] + h.com_m[1], head.com[2] + h.com_m[2]);
+		Inertia Ih(Vec3(h.inertia_kgm2[0], h.inertia_kgm2[1], h.inertia_kgm2[2]),
+			   Vec3(h.inertia_kgm2[3], h.inertia_kgm2[4], h.inertia_kgm2[5]));
+		Body::Rigid body(MassProperties(h.mass_kg, Vec3(0), Ih));
+		b->hbe_body = MobilizedBody::Weld(b->mobod[m.head_body], Transform(at), body, Transform());
+	}
+
+	/* Coupling constraints: every level of a master follows its primary. */
+	b->primary.assign(m.ncoords, -1);
+	b->sumsq.assign(m.ncoords, 0.0);
+	for (size_t k = 0; k < b->dofs.size(); k++) {
+		level_dof &d = b->dofs[k];
+		MobilizedBody &mb = b->mobod[b->cerv[d.joint]];
+		if (d.master < 0 || d.ratio == 0) {
+			Constraint::ConstantCoordinate(mb, MobilizerQIndex(d.axis), 0.0);
+			d.master = -1;
+			continue;
+		}
+		b->sumsq[d.master] += d.ratio * d.ratio;
+		int p = b->primary[d.master];
+		if (p < 0) {
+			b->primary[d.master] = (int)k;
+			continue;
+		}
+		const level_dof &pd = b->dofs[p];
+		Vector c(3);
+		c[0] = pd.ratio;  /* ratio_p * theta_k - ratio_k * theta_p = 0 */
+		c[1] = -d.ratio;
+		c[2] = 0;
+		std::vector<MobilizedBodyIndex> bodies = {mb.getMobilizedBodyIndex(),
+							  b->mobod[b->cerv[pd.joint]].getMobilizedBodyIndex()};
+		std::vector<MobilizerQIndex> qs = {MobilizerQIndex(d.axis), MobilizerQIndex(pd.axis)};
+		Constraint::CoordinateCoupler(b->matter, new Function::Linear(c), bodies, qs);
+	}
+	for (int c = 0; c < m.ncoords; c++) {
+		if (b->primary[c] < 0) {
+			sim_error(err, SIM_EINVAL, "coordinates[%d] (%s): drives no joint", c, m.coords[c].name);
+			return false;
+		}
+	}
+	Force::Custom(b->forces, new NeckForce(b));
+
+	b->system.realizeTopology();
+	b->state = b->system.getDefaultState();
+	for (level_dof &d : b->dofs) {
+		const MobilizedBody &mb = b->mobod[b->cerv[d.joint]];
+		d.q = QIndex(mb.getFirstQIndex(b->state) + d.axis);
+		d.u = UIndex(mb.getFirstUIndex(b->state) + d.axis);
+	}
+	return true;
+}
+
+/* Write level angles and rates from the masters into the state. */
+void put_masters(sim_mbs *b, const double *q, const double *u)
+{
+	Vector &Q = b->state.updQ();
+	Vector &U = b->state.updU();
+	for (const level_dof &d : b->dofs) {
+		Q[d.q] = d.master < 0 ? 0 : d.ratio * q[d.master];
+		U[d.u] = d.master < 0 ? 0 : d.ratio * (u ? u[d.master] : 0);
+	}
+}
+
+void set_inputs(sim_mbs *b, const double *f, const double *tau)
+{
+	for (int k = 0; k < b->nm; k++)
+		b->in.f[k] = f ? f[k] : 0;
+	for (int c = 0; c < b->nc; c++)
+		b->in.tau[c] = tau ? tau[c] : 0;
+	b->state.invalidateAllCacheAtOrAbove(Stage::Dynamics);
+}
+
+/* Generalised forces on every mobility from a unit tension in muscle k. */
+void unit_tension_forces(sim_mbs *b, int k, Vector_<SpatialVec> &F, Vector &g)
+{
+	const sim_muscle &mu = b->m->muscles[k];
+	F.setToZero();
+	for (int i = 0; i + 1 < mu.npts; i++) {
+		const MobilizedBody &ba = b->mobod[mu.pts[i].body];
+		const MobilizedBody &bb = b->mobod[mu.pts[i + 1].body];
+		Vec3 pa(mu.pts[i].p[0], mu.pts[i].p[1], mu.pts[i].p[2]);
+		Vec3 pb(mu.pts[i + 1].p[0], mu.pts[i + 1].p[1], mu.pts[i + 1].p[2]);
+		Vec3 dir = bb.findStationLocationInGround(b->state, pb) -
+			   ba.findStationLocationInGround(b->state, pa);
+		double len = dir.norm();
+		if (len < 1e-12)
+			continue;
+		dir /= len;
+		ba.applyForceToBodyPoint(b->state, pa, dir, F);
+		bb.applyForceToBodyPoint(b->state, pb, -dir, F);
+	}
+	b->matter.multiplyBySystemJacobianTranspose(b->state, F, g);
+}
+
+} /* namespace */
+
+extern "C" {
+
+struct sim_mbs *sim_mbs_new(const struct sim_model *m, const struct sim_hbe *hbe, char *err)
+{
+	if (m == nullptr) {
+		sim_error(err, SIM_EINVAL, "model: NULL");
+		return nullptr;
+	}
+	if (sim_model_validate(m, err) != 0)
+		return nullptr;
+	if (hbe != nullptr && sim_hbe_validate(hbe, err) != 0)
+		return nullptr;
+	sim_mbs *b = nullptr;
+	try {
+		b = new sim_mbs();
+		b->m = sim_model_dup(m);
+		if (b->m == nullptr) {
+			delete b;
+			sim_error(err, SIM_ENOMEM, "model copy: out of memory");
+			return nullptr;
+		}
+		if (hbe != nullptr) {
+			b->hbe = *hbe;
+			b->has_hbe = true;
+		}
+		if (!build(b, err)) {
+			sim_mbs_free(b);
+			return nullptr;
+		}
+		std::vector<double> z(m->ncoords, 0.0);
+		if (sim_mbs_set_state(b, 0, z.data(), z.data(), err) != 0) {
+			sim_mbs_free(b);
+			return nullptr;
+		}
+	} catch (const std::bad_alloc &) {
+		sim_mbs_free(b);
+		sim_error(err, SIM_ENOMEM, "multibody system: out of memory");
+		return nullptr;
+	} catch (const std::exception &e) {
+		sim_mbs_free(b);
+		sim_error(err, SIM_ENUMERIC, "multibody system: %s", e.what());
+		return nullptr;
+	}
+	return b;
+}
+
+void sim_mbs_free(struct sim_mbs *b)
+{
+	if (b == nullptr)
+		return;
+	sim_model_free(b->m);
+	delete b;
+}
+
+void sim_mbs_set_torso(struct sim_mbs *b, sim_torso_fn fn, void *ud)
+{
+	b->torso_fn = fn;
+	b->torso_ud = ud;
+	b->state.invalidateAllCacheAtOrAbove(Stage::Time);
+}
+
+int sim_mbs_ncoords(const struct sim_mbs *b) { return b->nc; }
+int sim_mbs_nmuscles(const struct sim_mbs *b) { return b->nm; }
+int sim_mbs_njoints(const struct sim_mbs *b) { return (int)b->cerv.size(); }
+int sim_mbs_joint_index(const struct sim_mbs *b, int k) { return b->cerv[k]; }
+
+int sim_mbs_set_state(struct sim_mbs *b, double t, const double *q, const double *u, char *err)
+{
+	for (int c = 0; c < b->nc; c++) {
+		if (!std::isfinite(q[c]) || (u && !std::isfinite(u[c])))
+			return sim_error(err, SIM_EINVAL, "state: coordinate %s is not finite", b->m->coords[c].name);
+	}
+	try {
+		b->state.setTime(t);
+		put_masters(b, q, u);
+		b->system.prescribe(b->state);
+		b->system.realize(b->state, Stage::Velocity);
+	} catch (const std::exception &e) {
+		return sim_error(err, SIM_ENUMERIC, "state: %s", e.what());
+	}
+	return 0;
+}
+
+void sim_mbs_muscle_lengths(struct sim_mbs *b, double *len, double *vel)
+{
+	const sim_model &m = *b->m;
+	for (int k = 0; k < m.nmuscles; k++) {
+		const sim_muscle &mu = m.muscles[k];
+		double L = 0, V = 0;
+		for (int i = 0; i + 1 < mu.npts; i++) {
+			const MobilizedBody &ba = b->mobod[mu.pts[i].body];
+			const MobilizedBody &bb = b->mobod[mu.pts[i + 1].body];
+			Vec3 pa(mu.pts[i].p[0], mu.pts[i].p[1], mu.pts[i].p[2]);
+			Vec3 pb(mu.pts[i + 1].p[0], mu.pts[i + 1].p[1], mu.pts[i + 1].p[2]);
+			Vec3 d = bb.findStationLocationInGround(b->state, pb) -
+				 ba.findStationLocationInGround(b->state, pa);
+			double l = d.norm();
+			L += l;
+			if (l > 1e-12) {
+				Vec3 dv = bb.findStationVelocityInGround(b->state, pb) -
+					  ba.findStationVelocityInGround(b->state, pa);
+				V += dot(d, dv) / l;
+			}
+		}
+		if (len)
+			len[k] = L;
+		if (vel)
+			vel[k] = V;
+	}
+}
+
+void sim_mbs_moment_arms(struct sim_mbs *b, double *R)
+{
+	Vector_<SpatialVec> F(b->matter.getNumBodies());
+	Vector g;
+	for (int k = 0; k < b->nm; k++) {
+		unit_tension_forces(b, k, F, g);
+		for (int c = 0; c < b->nc; c++)
+			R[c * b->nm + k] = 0;
+		for (const level_dof &d : b->dofs)
+			if (d.master >= 0)
+				R[d.master * b->nm + k] += d.ratio * g[d.u];
+	}
+}
+
+void sim_mbs_joint_moment_arms(struct sim_mbs *b, double *R)
+{
+	Vector_<SpatialVec> F(b->matter.getNumBodies());
+	Vector g;
+	for (int k = 0; k < b->nm; k++) {
+		unit_tension_forces(b, k, F, g);
+		for (size_t i = 0; i < b->dofs.size(); i++)
+			R[i * b->nm + k] = g[b->dofs[i].u];
+	}
+}
+
+void sim_mbs_joint_point_force(struct sim_mbs *b, int body, const double p[3], const double F[3], double *g)
+{
+	Vector_<SpatialVec> Fb(b->matter.getNumBodies());
+	Fb.setToZero();
+	Vector gen;
+	b->mobod[body].applyForceToBodyPoint(b->state, Vec3(p[0], p[1], p[2]), Vec3(F[0], F[1], F[2]), Fb);
+	b->matter.multiplyBySystemJacobianTranspose(b->state, Fb, gen);
+	for (size_t i = 0; i < b->dofs.size(); i++)
+		g[i] = gen[b->dofs[i].u];
+}
+
+void sim_mbs_mass_matrix(struct sim_mbs *b, double *M)
+{
+	Matrix Mf;
+	b->matter.calcM(b->state, Mf);
+	int nc = b->nc;
+	for (int i = 0; i < nc * nc; i++)
+		M[i] = 0;
+	for (const level_dof &a : b->dofs) {
+		if (a.master < 0)
+			continue;
+		for (const level_dof &c : b->dofs) {
+			if (c.master < 0)
+				continue;
+			M[a.master * nc + c.master] += a.ratio * c.ratio * Mf(a.u, c.u);
+		}
+	}
+}
+
+void sim_mbs_bias(struct sim_mbs *b, double *h)
+{
+	set_inputs(b, nullptr, nullptr);
+	b->system.realize(b->state, Stage::Dynamics);
+	const Vector_<SpatialVec> &Fb = b->system.getRigidBodyForces(b->state, Stage::Dynamics);
+	const Vector &Fm = b->system.getMobilityForces(b->state, Stage::Dynamics);
+	Vector udot(b->state.getNU(), 0.0);
+	double a[6] = {0}, ad[6] = {0}, add[6] = {0};
+	if (b->torso_fn)
+		b->torso_fn(b->state.getTime(), a, ad, add, b->torso_ud);
+	Real bq[6];
+	torso_to_bushing(add, bq);
+	UIndex u0 = b->torso.getFirstUIndex(b->state);
+	for (int i = 0; i < 6; i++)
+		udot[u0 + i] = bq[i];
+	Vector res;
+	b->matter.calcResidualForceIgnoringConstraints(b->state, Fm, Fb, udot, res);
+	for (int c = 0; c < b->nc; c++)
+		h[c] = 0;
+	for (const level_dof &d : b->dofs)
+		if (d.master >= 0)
+			h[d.master] += d.ratio * res[d.u];
+}
+
+int sim_mbs_forward(struct sim_mbs *b, const double *f, const double *tau, double *qdd, char *err)
+{
+	try {
+		set_inputs(b, f, tau);
+		b->system.realize(b->state, Stage::Acceleration);
+	} catch (const std::exception &e) {
+		return sim_error(err, SIM_ENUMERIC, "forward dynamics: %s", e.what());
+	}
+	const Vector &udot = b->state.getUDot();
+	for (int c = 0; c < b->nc; c++) {
+		const level_dof &d = b->dofs[b->primary[c]];
+		qdd[c] = udot[d.u] / d.ratio;
+	}
+	return 0;
+}
+
+int sim_mbs_reactions(struct sim_mbs *b, const double *f, const double *tau, double *in_ground,
+		      double *in_child, char *err)
+{
+	Vector_<SpatialVec> r;
+	try {
+		set_inputs(b, f, tau);
+		b->system.realize(b->state, Stage::Acceleration);
+		b->matter.calcMobilizerReactionForces(b->state, r);
+	} catch (const std::exception &e) {
+		return sim_error(err, SIM_ENUMERIC, "joint reactions: %s", e.what());
+	}
+	for (size_t j = 0; j < b->cerv.size(); j++) {
+		const MobilizedBody &mb = b->mobod[b->cerv[j]];
+		const SpatialVec &s = r[mb.getMobilizedBodyIndex()];
+		Vec3 Mg = s[0], Fg = s[1];
+		if (in_ground) {
+			for (int i = 0; i < 3; i++) {
+				in_ground[6 * j + i] = Fg[i];
+				in_ground[6 * j + 3 + i] = Mg[i];
+			}
+		}
+		if (in_child) {
+			const Rotation &R = mb.getBodyRotation(b->state);
+			Vec3 Fc = ~R * Fg, Mc = ~R * Mg;
+			for (int i = 0; i < 3; i++) {
+				in_child[6 * j + i] = Fc[i];
+				in_child[6 * j + 3 + i] = Mc[i];
+			}
+		}
+	}
+	return 0;
+}
+
+void sim_mbs_mass_properties(struct sim_mbs *b, double *mass, double com[3])
+{
+	b->system.realize(b->state, Stage::Position);
+	*mass = b->matter.calcSystemMass(b->state);
+	Vec3 c = b->matter.calcSystemMassCenterLocationInGround(b->state);
+	for (int i = 0; i < 3; i++)
+		com[i] = c[i];
+}
+
+void sim_mbs_station(struct sim_mbs *b, int body, const double p[3], double out[3])
+{
+	Vec3 g;
+	if (body < 0 && !b->hbe_body.isInSubsystem()) {
+		/* No HBE: its centre of mass would sit p from the head's. */
+		const double *hc = b->m->bodies[b->m->head_body].com;
+		g = b->mobod[b->m->head_body].findStationLocationInGround(
+			b->state, Vec3(hc[0] + p[0], hc[1] + p[1], hc[2] + p[2]));
+	} else {
+		const MobilizedBody &mb = body < 0 ? b->hbe_body : b->mobod[body];
+		g = mb.findStationLocationInGround(b->state, Vec3(p[0], p[1], p[2]));
+	}
+	for (int i = 0; i < 3; i++)
+		out[i] = g[i];
+}
+
+} /* extern "C" */

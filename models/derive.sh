@@ -1,0 +1,20 @@
+#!/bin/sh
+# derive.sh -- regenerate the committed model files from ../shared/data with
+# the project's own tool.  Usage: models/derive.sh build/htat-sim
+# The un-scale factors are those of model-data.md §1.1 (this file is a
+# subject-scaled derivative of HYOID: cervical x1.0923, skull x0.9467,
+# torso parts x0.8912); see models/README.md for every assumption.
+set -eu
+SIM=${1:-build/htat-sim}
+SRC=../shared/data/osim/Mortensen2018_HYOID_scaledSubject_rigidTorso.osim
+if [ ! -f "$SRC" ]; then
+	echo "derive.sh: $SRC is absent; the committed models/ are kept as they are" >&2
+	exit 0
+fi
+"$SIM" import-osim "$SRC" -o models/hyoid.json --name hyoid \
+	--unscale 'cerv*=1.0923' --unscale skull=0.9467 \
+	--unscale spine,ribcage,rclavicle,lclavicle,rscapula,lscapula=0.8912 \
+	--vertebra-gyration 0.015 --stature 1.755
+HTAT_MODELS=models "$SIM" derive-subjects -o models/subjects.json
+HTAT_MODELS=models "$SIM" fatigue-table -o models/fatigue_levels.json
+echo "derive.sh: models/hyoid.json, subjects.json and fatigue_levels.json regenerated" >&2
