@@ -443,6 +443,129 @@ int sim_fatigue_table_derive(struct sim_strength_ctx *c, double extensor_scale, 
 /* Load the table of one sex from models/fatigue_levels.json. */
 int sim_fatigue_table_load(const char *path, enum sim_sex sex, struct sim_fatigue_table *out, char *err);
 
+
+/* ------------------------------------------------------------------------ */
+/* sto.c -- OpenSim storage (.sto/.mot) and marker (.trc) tables             */
+/* ------------------------------------------------------------------------ */
+
+/* A table of numbers with labelled columns; column 0 is time (s). */
+struct sim_table {
+	int ncols, nrows;
+	char **labels;      /* heap, ncols strings */
+	double *data;       /* heap, nrows * ncols, row-major */
+	int in_degrees;     /* .sto/.mot header inDegrees=yes */
+	char *header;       /* heap, may be NULL: the header lines before
+			       endheader, without the version/nRows/nColumns/
+			       inDegrees lines, newline-separated */
+	char name[SIM_NAME_LEN]; /* first header line of a .sto/.mot */
+};
+
+/* New empty table of ncols labelled columns and nrows rows (zeroed);
+ * labels are copied. NULL on allocation failure. */
+struct sim_table *sim_table_new(int ncols, int nrows, const char *const *labels);
+void sim_table_free(struct sim_table *t);
+/* Column index of a label, or -1. */
+int sim_table_col(const struct sim_table *t, const char *label);
+static inline double sim_table_get(const struct sim_table *t, int row, int col)
+{
+	return t->data[(size_t)row * (size_t)t->ncols + (size_t)col];
+}
+
+/* Read an OpenSim .sto or .mot file (version 1, "endheader", tab- or
+ * space-separated, a "time" column first).  Numbers are returned as
+ * written; in_degrees says what the header said.  Errors name the file, the
+ * line and the column. */
+struct sim_table *sim_sto_read(const char *path, char *err);
+struct sim_table *sim_sto_parse(const char *text, size_t len, const char *name, char *err);
+/* Write t as an OpenSim .sto (version=1, nRows, nColumns, inDegrees, the
+ * header lines, endheader, a tab-separated label row, %.10g numbers);
+ * atomically (temp file + rename). */
+int sim_sto_write(const struct sim_table *t, const char *path, char *err);
+/* Read a .trc marker file: columns "time" then "Marker.X", "Marker.Y",
+ * "Marker.Z" for every marker, converted to metres (Units mm or m). */
+struct sim_table *sim_trc_read(const char *path, char *err);
+
+/* ------------------------------------------------------------------------ */
+/* activity.c -- activities: torso motion and master coordinates over time   */
+/* ------------------------------------------------------------------------ */
+
+/* The columns of an activity file, after "time" (all in radians and metres):
+ *   torso_rz torso_rx torso_ry torso_tx torso_ty torso_tz   -- pose of the
+ *       T1 frame in ground, body-fixed z-x-y rotations, translation
+ *   then one column per master coordinate of the model, by name
+ *       (pitch2 roll2 yaw2 pitch1 roll1 yaw1 for HYOID).
+ * Header keys (one "key=value" per line): activity=NAME, source_stature_m=X
+ * (the stature the translations belong to), and free-text provenance. */
+#define SIM_TORSO_NQ 6
+extern const char *const sim_torso_columns[SIM_TORSO_NQ];
+
+struct sim_activity;
+
+/* Build an activity from a table for a model: every master coordinate of
+ * the model and every torso column must be present (a missing torso column
+ * means 0); values in degrees are converted when in_degrees is set; torso
+ * translations are multiplied by stature_scale.  Values are interpolated
+ * by cubic splines (C2) whose first and second derivatives give velocities
+ * and accelerations. */
+struct sim_activity *sim_activity_from_table(const struct sim_table *t, const struct sim_model *m,
+					     double stature_scale, char *err);
+/* Read a file (sim_sto_read) and build it; stature_m > 0 scales the torso
+ * translations by stature_m / source_stature_m of the file's header. */
+struct sim_activity *sim_activity_load(const char *path, const struct sim_model *m, double stature_m, char *err);
+void sim_activity_free(struct sim_activity *a);
+const char *sim_activity_name(const struct sim_activity *a);
+double sim_activity_t0(const struct sim_activity *a);
+double sim_activity_t1(const struct sim_activity *a);
+/* Master coordinates, their rates and accelerations at time t (clamped to
+ * [t0, t1]); any output may be NULL. */
+void sim_activity_eval(const struct sim_activity *a, double t, double *q, double *qd, double *qdd);
+/* The torso's pose, rate and acceleration; signature of sim_torso_fn with
+ * ud = the activity, so it can be passed to sim_mbs_set_torso(). */
+void sim_activity_torso(double t, double q[6], double qd[6], double qdd[6], void *ud);
+
+/* ------------------------------------------------------------------------ */
+/* fatigue.c -- the three-compartment muscle fatigue model (DESIGN.md §3.3)  */
+/* ------------------------------------------------------------------------ */
+
+struct sim_fatigue_params {
+	double F;      /* fatigue rate, 1/s */
+	double R;      /* recovery rate, 1/s */
+	double r;      /* rest recovery multiplier */
+	double LD;     /* resting -> available rate, 1/s (10) */
+	double rest_at; /* target activation below which the muscle rests */
+};
+
+/* HTAT Table 1: extensors F 0.003604, R 0.000347, r 25.02088; flexors
+ * F 0.006766, R 0.000867, r 14.971507; L_D 10 s^-1. */
+void sim_fatigue_params_default(enum sim_group g, struct sim_fatigue_params *p);
+/* Derivatives of M_A and M_F (M_R = 1 - M_A - M_F) for target activation
+ * a_t: a = M_A a_t, dM_F = F a - R_e M_F, dM_R = R_e M_F - L_D M_R,
+ * dM_A = L_D M_R - F a, R_e = r R at rest, R in work, blended smoothly. */
+void sim_fatigue_deriv(const struct sim_fatigue_params *p, double ma, double mf, double a_t, double *dma,
+		       double *dmf);
+/* Advance (ma, mf) by dt with a_t held constant, accurately (the model is
+ * linear for constant a_t: exact or sub-stepped). */
+void sim_fatigue_step(const struct sim_fatigue_params *p, double *ma, double *mf, double a_t, double dt);
+
+/* ------------------------------------------------------------------------ */
+/* qp.c -- the static-optimisation quadratic program                         */
+/* ------------------------------------------------------------------------ */
+
+/* minimise sum_i w_i x_i^2  subject to  A x = b (m rows, A row-major m x n),
+ *                                       lb <= x <= ub  (ub may be +-HUGE_VAL)
+ * w_i > 0. Dense, for n ~ 100, m <= 12. */
+struct sim_qp;
+
+struct sim_qp *sim_qp_new(int n, int m);
+void sim_qp_free(struct sim_qp *q);
+/* x: in = a starting point or NULL, out = the solution. The dual from the
+ * previous solve is kept as a warm start. Returns 0; SIM_ENUMERIC when the
+ * constraints cannot be met within the bounds (err says by how much). */
+int sim_qp_solve(struct sim_qp *q, const double *w, const double *A, const double *b, const double *lb,
+		 const double *ub, double *x, char *err);
+/* Iterations of the last solve (for the benchmark). */
+int sim_qp_iterations(const struct sim_qp *q);
+
 #ifdef __cplusplus
 }
 #endif
