@@ -566,6 +566,95 @@ int sim_qp_solve(struct sim_qp *q, const double *w, const double *A, const doubl
 /* Iterations of the last solve (for the benchmark). */
 int sim_qp_iterations(const struct sim_qp *q);
 
+
+/* ------------------------------------------------------------------------ */
+/* setup.c -- the setup of one run (DESIGN.md §5), parsed and canonical      */
+/* ------------------------------------------------------------------------ */
+
+#define SIM_LABEL_LEN 128
+
+struct sim_setup {
+	enum sim_sex sex;
+	char activity[SIM_NAME_LEN];   /* walk, run, prone */
+	char hbe_preset[SIM_NAME_LEN]; /* "" for custom mass properties */
+	struct sim_hbe hbe;            /* mass 0 = no HBE */
+	double strength_percentile;    /* 5..95 */
+	enum sim_fatigue_level fatigue;
+	char label[SIM_LABEL_LEN];
+};
+
+/* Names of the built-in activities (NULL-terminated). */
+extern const char *const sim_activity_names[];
+
+/* Parse a setup object. presets resolve "hbe": {"preset": ID}. On error
+ * returns SIM_EINVAL (or SIM_EPARSE for malformed JSON), writes the
+ * offending field's path ("hbe.mass_kg", "sex", "" for the whole document)
+ * into field (SIM_NAME_LEN bytes, may be NULL) and a message into err. */
+int sim_setup_parse(const char *json, size_t len, const struct sim_hbe_preset *presets, int npresets,
+		    struct sim_setup *out, char *field, char *err);
+/* 64-bit FNV-1a of len bytes, continuing from h (start with
+ * SIM_HASH64_INIT): content versions of model files and setups. */
+#define SIM_HASH64_INIT 0xcbf29ce484222325ULL
+unsigned long long sim_hash64(const void *data, size_t len, unsigned long long h);
+/* The canonical JSON of a setup (fixed key order, HBE mass properties
+ * always written, the preset id kept): equal setups give equal text.
+ * free() it; NULL on allocation failure. */
+char *sim_setup_to_json(const struct sim_setup *s);
+
+/* ------------------------------------------------------------------------ */
+/* cmc.c -- computed muscle control with fatigue, joint reactions, summary   */
+/* ------------------------------------------------------------------------ */
+
+struct sim_cmc_opts {
+	double window;       /* s, 0.010 */
+	double kp, kv;       /* 100 s^-2, 20 s^-1 */
+	double reserve_opt;  /* N m: reserve cost (tau / reserve_opt)^2, 1 */
+	double min_control;  /* lower bound of muscle controls, 0.02 */
+	double rtol, atol;   /* CVODE tolerances */
+	/* Called after every window with the fraction done; may be NULL. A
+	 * non-zero return stops the run (SIM_EINVAL "stopped"). */
+	int (*progress)(double fraction, void *ud);
+	void *progress_ud;
+};
+
+void sim_cmc_opts_default(struct sim_cmc_opts *o);
+
+/* Results at every window boundary (frame 0 is the initial state). */
+struct sim_cmc_out {
+	int nframes, ncoords, nmuscles, njoints;
+	int *joints;              /* njoints: model joint index of each cervical joint, base first */
+	double *t;                /* nframes */
+	double *q_des, *q;        /* nframes x ncoords, rad */
+	double *act;              /* nframes x nmuscles: a = M_A a_t */
+	double *force;            /* nframes x nmuscles, N */
+	double *ma, *mf;          /* nframes x nmuscles */
+	double *reserve;          /* nframes x ncoords, N m */
+	double *net;              /* nframes x ncoords: M qdd* + h the controls met, N m */
+	double *react_g, *react_c; /* nframes x njoints x {Fx,Fy,Fz,Mx,My,Mz}, N and N m */
+	double time_opt, time_integ, time_react; /* wall time spent, s */
+	long rhs_evals, qp_iterations;
+};
+
+/* Run CMC of the activity on the model (already scaled to the subject and
+ * its strength) with the HBE (NULL or mass 0 = none) and the initial
+ * fatigued fraction mf0[k] of every muscle (NULL = fresh). */
+int sim_cmc_run(const struct sim_model *m, const struct sim_hbe *hbe, const struct sim_activity *a,
+		const double *mf0, const struct sim_cmc_opts *o, struct sim_cmc_out **out, char *err);
+void sim_cmc_out_free(struct sim_cmc_out *o);
+
+struct sim_summary {
+	double duration_s;
+	int frames;
+	double t1c7_impulse_Ns;    /* time integral of |F| at T1-C7 */
+	double t1c7_peak_N, t1c7_mean_N;
+	double t1c7_compression_peak_N, t1c7_compression_mean_N; /* along C7's +y */
+	double t1c7_shear_peak_N, t1c7_shear_mean_N;             /* in C7's x-z plane */
+	double tracking_rms_deg, tracking_max_deg;
+	double reserve_peak_Nm, net_moment_peak_Nm;
+};
+
+void sim_cmc_summary(const struct sim_cmc_out *o, struct sim_summary *s);
+
 #ifdef __cplusplus
 }
 #endif

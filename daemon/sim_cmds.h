@@ -9,6 +9,9 @@
 #ifndef HTAT_SIM_CMDS_H
 #define HTAT_SIM_CMDS_H
 
+/* cmd_run.c */
+int htat_cmd_run(int argc, char **argv);
+
 /* cmd_activity.c */
 int htat_cmd_derive_activity(int argc, char **argv);
 

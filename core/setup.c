@@ -1,0 +1,233 @@
+/*
+ * setup.c -- the setup of one run: parsing with field-named errors, and its
+ * canonical JSON.
+ *
+ * A setup is what a user asks for (DESIGN.md §5): sex, activity, HBE (a
+ * preset or mass properties), strength percentile, fatigue level, label.
+ * Parsing is strict: unknown keys, wrong types and values out of range are
+ * errors that name the field, so nothing ambiguous is ever queued.  This
+ * file reads no files; presets are passed in.
+ */
+#include "sim.h"
+
+#include <jansson.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+const char *const sim_activity_names[] = {"walk", "run", "prone", NULL};
+
+unsigned long long sim_hash64(const void *data, size_t len, unsigned long long h)
+{
+	const unsigned char *p = data;
+	for (size_t i = 0; i < len; i++) {
+		h ^= p[i];
+		h *= 0x100000001b3ULL; /* the 64-bit FNV prime */
+	}
+	return h;
+}
+
+static int bad(char *field, const char *name, char *err, const char *msg)
+{
+	if (field != NULL)
+		snprintf(field, SIM_NAME_LEN, "%s", name);
+	return sim_error(err, SIM_EINVAL, "%s: %s", name, msg);
+}
+
+/* A number, or an error naming the field. */
+static int number(json_t *v, const char *name, double *out, char *field, char *err)
+{
+	if (!json_is_number(v))
+		return bad(field, name, err, "must be a number");
+	*out = json_number_value(v);
+	if (!isfinite(*out))
+		return bad(field, name, err, "must be finite");
+	return 0;
+}
+
+static int vec(json_t *v, const char *name, int n1, int n2, double *out, int *got, char *field, char *err)
+{
+	char f[SIM_NAME_LEN];
+	if (!json_is_array(v) || ((int)json_array_size(v) != n1 && (int)json_array_size(v) != n2)) {
+		char msg[64];
+		if (n1 == n2)
+			snprintf(msg, sizeof msg, "must be an array of %d numbers", n1);
+		else
+			snprintf(msg, sizeof msg, "must be an array of %d or %d numbers", n1, n2);
+		return bad(field, name, err, msg);
+	}
+	*got = (int)json_array_size(v);
+	for (int i = 0; i < *got; i++) {
+		snprintf(f, sizeof f, "%s[%d]", name, i);
+		int rc = number(json_array_get(v, (size_t)i), f, &out[i], field, err);
+		if (rc != 0)
+			return rc;
+	}
+	return 0;
+}
+
+static int parse_hbe(json_t *h, const struct sim_hbe_preset *presets, int np, struct sim_setup *s, char *field,
+		     char *err)
+{
+	memset(&s->hbe, 0, sizeof s->hbe);
+	s->hbe_preset[0] = '\0';
+	if (h == NULL || json_is_null(h)) {
+		snprintf(s->hbe_preset, sizeof s->hbe_preset, "none");
+		return 0;
+	}
+	if (!json_is_object(h))
+		return bad(field, "hbe", err, "must be an object: {\"preset\": ID} or {\"mass_kg\": ..., \"com_m\": [...]}");
+	json_t *p = json_object_get(h, "preset");
+	if (p != NULL) {
+		if (json_object_size(h) != 1)
+			return bad(field, "hbe", err, "a preset takes no other keys");
+		if (!json_is_string(p))
+			return bad(field, "hbe.preset", err, "must be a string");
+		const char *id = json_string_value(p);
+		if (strcmp(id, "none") == 0) {
+			snprintf(s->hbe_preset, sizeof s->hbe_preset, "none");
+			return 0;
+		}
+		const struct sim_hbe_preset *f = sim_hbe_preset_find(presets, np, id);
+		if (f == NULL)
+			return bad(field, "hbe.preset", err, "unknown preset (see GET /api/v1/options)");
+		s->hbe = f->hbe;
+		snprintf(s->hbe_preset, sizeof s->hbe_preset, "%s", f->id);
+		return 0;
+	}
+	const char *key;
+	json_t *v;
+	json_object_foreach(h, key, v)
+	{
+		if (strcmp(key, "mass_kg") != 0 && strcmp(key, "com_m") != 0 && strcmp(key, "inertia_kgm2") != 0) {
+			char f[SIM_NAME_LEN];
+			snprintf(f, sizeof f, "hbe.%.30s", key);
+			return bad(field, f, err, "unknown key (mass_kg, com_m, inertia_kgm2 or preset)");
+		}
+	}
+	int rc, n;
+	if ((rc = number(json_object_get(h, "mass_kg"), "hbe.mass_kg", &s->hbe.mass_kg, field, err)) != 0)
+		return rc;
+	json_t *com = json_object_get(h, "com_m");
+	if (com == NULL)
+		return bad(field, "hbe.com_m", err, "is required with mass_kg (m, relative to the head's centre of mass)");
+	if ((rc = vec(com, "hbe.com_m", 3, 3, s->hbe.com_m, &n, field, err)) != 0)
+		return rc;
+	json_t *in = json_object_get(h, "inertia_kgm2");
+	if (in == NULL || json_is_null(in)) {
+		sim_hbe_default_inertia(s->hbe.mass_kg, s->hbe.inertia_kgm2);
+	} else if ((rc = vec(in, "hbe.inertia_kgm2", 3, 6, s->hbe.inertia_kgm2, &n, field, err)) != 0) {
+		return rc;
+	}
+	char e2[SIM_ERR_LEN];
+	if (sim_hbe_validate(&s->hbe, e2) != 0) {
+		/* sim_hbe_validate names the field first: "hbe.x: message" */
+		const char *colon = strchr(e2, ':');
+		char f[SIM_NAME_LEN];
+		size_t fl = colon ? (size_t)(colon - e2) : 3;
+		snprintf(f, sizeof f, "%.*s", (int)(fl < sizeof f ? fl : sizeof f - 1), e2);
+		if (field != NULL)
+			snprintf(field, SIM_NAME_LEN, "%s", f);
+		return sim_error(err, SIM_EINVAL, "%s", e2);
+	}
+	return 0;
+}
+
+int sim_setup_parse(const char *json, size_t len, const struct sim_hbe_preset *presets, int npresets,
+		    struct sim_setup *out, char *field, char *err)
+{
+	json_error_t je;
+	if (field != NULL)
+		field[0] = '\0';
+	json_t *root = json_loadb(json, len, JSON_REJECT_DUPLICATES, &je);
+	if (root == NULL)
+		return sim_error(err, SIM_EPARSE, "setup: malformed JSON at line %d column %d: %s", je.line, je.column,
+				 je.text);
+	struct sim_setup s;
+	memset(&s, 0, sizeof s);
+	int rc = 0;
+	const char *key;
+	json_t *v;
+	if (!json_is_object(root)) {
+		rc = bad(field, "", err, "a setup must be a JSON object");
+		goto out;
+	}
+	static const char *const keys[] = {"sex", "activity", "hbe", "strength_percentile", "fatigue", "label", NULL};
+	json_object_foreach(root, key, v)
+	{
+		int known = 0;
+		for (int i = 0; keys[i]; i++)
+			known |= strcmp(key, keys[i]) == 0;
+		if (!known) {
+			char f[SIM_NAME_LEN];
+			snprintf(f, sizeof f, "%.40s", key);
+			rc = bad(field, f, err,
+				 "unknown key (sex, activity, hbe, strength_percentile, fatigue, label)");
+			goto out;
+		}
+	}
+	v = json_object_get(root, "sex");
+	if (!json_is_string(v) || sim_sex_parse(json_string_value(v), &s.sex) != 0) {
+		rc = bad(field, "sex", err, "must be \"female\" or \"male\"");
+		goto out;
+	}
+	v = json_object_get(root, "activity");
+	int ok = 0;
+	if (json_is_string(v))
+		for (int i = 0; sim_activity_names[i]; i++)
+			ok |= strcmp(json_string_value(v), sim_activity_names[i]) == 0;
+	if (!ok) {
+		rc = bad(field, "activity", err, "must be \"walk\", \"run\" or \"prone\"");
+		goto out;
+	}
+	snprintf(s.activity, sizeof s.activity, "%s", json_string_value(v));
+	if ((rc = parse_hbe(json_object_get(root, "hbe"), presets, npresets, &s, field, err)) != 0)
+		goto out;
+	v = json_object_get(root, "strength_percentile");
+	s.strength_percentile = 50;
+	if (v != NULL && ((rc = number(v, "strength_percentile", &s.strength_percentile, field, err)) != 0))
+		goto out;
+	if (s.strength_percentile < 5 || s.strength_percentile > 95) {
+		rc = bad(field, "strength_percentile", err, "must be from 5 to 95");
+		goto out;
+	}
+	v = json_object_get(root, "fatigue");
+	s.fatigue = SIM_FATIGUE_NONE;
+	if (v != NULL && (!json_is_string(v) || sim_fatigue_parse(json_string_value(v), &s.fatigue) != 0)) {
+		rc = bad(field, "fatigue", err, "must be \"none\", \"mild\", \"moderate\" or \"severe\"");
+		goto out;
+	}
+	v = json_object_get(root, "label");
+	if (v != NULL && !json_is_null(v)) {
+		if (!json_is_string(v) || json_string_length(v) >= SIM_LABEL_LEN) {
+			rc = bad(field, "label", err, "must be a string of at most 127 bytes");
+			goto out;
+		}
+		memcpy(s.label, json_string_value(v), json_string_length(v) + 1);
+	}
+	*out = s;
+out:
+	json_decref(root);
+	return rc;
+}
+
+char *sim_setup_to_json(const struct sim_setup *s)
+{
+	const double *I = s->hbe.inertia_kgm2;
+	/* A preset is named (its mass properties belong to the model version);
+	 * custom mass properties are written in full.  Either form parses back
+	 * to the same setup. */
+	json_t *hbe = s->hbe_preset[0]
+			      ? json_pack("{s:s}", "preset", s->hbe_preset)
+			      : json_pack("{s:f, s:[fff], s:[ffffff]}", "mass_kg", s->hbe.mass_kg, "com_m", s->hbe.com_m[0],
+					  s->hbe.com_m[1], s->hbe.com_m[2], "inertia_kgm2", I[0], I[1], I[2], I[3], I[4],
+					  I[5]);
+	json_t *j = json_pack("{s:s, s:s, s:o, s:f, s:s, s:s}", "sex", sim_sex_name(s->sex), "activity", s->activity,
+			      "hbe", hbe, "strength_percentile", s->strength_percentile, "fatigue",
+			      sim_fatigue_name(s->fatigue), "label", s->label);
+	if (j == NULL)
+		return NULL;
+	char *t = json_dumps(j, JSON_COMPACT | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(17));
+	json_decref(j);
+	return t;
+}

@@ -1,0 +1,192 @@
+/*
+ * test_setup.c -- setup parsing (every bad field named), canonical JSON,
+ * and the content hash.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sim.h"
+
+static struct sim_hbe_preset *presets;
+static int npresets;
+
+static int setup(void **state)
+{
+	(void)state;
+	return sim_hbe_presets_load(HTAT_MODELS_DIR "/hbe.json", &presets, &npresets, NULL);
+}
+
+static int teardown(void **state)
+{
+	(void)state;
+	free(presets);
+	return 0;
+}
+
+static int parse(const char *j, struct sim_setup *s, char *field, char *err)
+{
+	return sim_setup_parse(j, strlen(j), presets, npresets, s, field, err);
+}
+
+static void test_full_setup(void **state)
+{
+	(void)state;
+	struct sim_setup s;
+	char field[SIM_NAME_LEN], err[SIM_ERR_LEN];
+	assert_int_equal(parse("{\"sex\": \"female\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": 2.0, \"com_m\": "
+			       "[0.04, 0.05, 0.0], \"inertia_kgm2\": [0.01, 0.012, 0.01]}, \"strength_percentile\": 50, "
+			       "\"fatigue\": \"moderate\", \"label\": \"ACH + PVS-14\"}",
+			       &s, field, err),
+			 0);
+	assert_int_equal(s.sex, SIM_FEMALE);
+	assert_string_equal(s.activity, "walk");
+	assert_true(s.hbe.mass_kg == 2.0 && s.hbe.com_m[1] == 0.05 && s.hbe.inertia_kgm2[1] == 0.012);
+	assert_true(s.hbe.inertia_kgm2[3] == 0);
+	assert_int_equal(s.fatigue, SIM_FATIGUE_MODERATE);
+	assert_string_equal(s.label, "ACH + PVS-14");
+	assert_string_equal(s.hbe_preset, "");
+}
+
+static void test_defaults_and_presets(void **state)
+{
+	(void)state;
+	struct sim_setup s;
+	char err[SIM_ERR_LEN];
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"prone\"}", &s, NULL, err), 0);
+	assert_true(s.strength_percentile == 50 && s.fatigue == SIM_FATIGUE_NONE && s.hbe.mass_kg == 0);
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"run\", \"hbe\": {\"preset\": \"ach-pvs14\"}}", &s,
+			       NULL, err),
+			 0);
+	const struct sim_hbe_preset *p = sim_hbe_preset_find(presets, npresets, "ach-pvs14");
+	assert_true(s.hbe.mass_kg == p->hbe.mass_kg && s.hbe.com_m[0] == p->hbe.com_m[0]);
+	assert_string_equal(s.hbe_preset, "ach-pvs14");
+	/* no inertia: the documented estimate */
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"run\", \"hbe\": {\"mass_kg\": 3, \"com_m\": [0, 0, "
+			       "0]}}",
+			       &s, NULL, err),
+			 0);
+	assert_true(fabs(s.hbe.inertia_kgm2[0] - 3 * SIM_HBE_GYRATION_M * SIM_HBE_GYRATION_M) < 1e-15);
+}
+
+static void test_bad_setups_name_the_field(void **state)
+{
+	(void)state;
+	static const struct {
+		const char *json, *field;
+	} cases[] = {
+		{"{\"sex\": \"robot\", \"activity\": \"walk\"}", "sex"},
+		{"{\"activity\": \"walk\"}", "sex"},
+		{"{\"sex\": 1, \"activity\": \"walk\"}", "sex"},
+		{"{\"sex\": \"male\", \"activity\": \"swim\"}", "activity"},
+		{"{\"sex\": \"male\"}", "activity"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": -1, \"com_m\": [0,0,0]}}",
+		 "hbe.mass_kg"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": \"2\", \"com_m\": [0,0,0]}}",
+		 "hbe.mass_kg"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": 2, \"com_m\": [0,3,0]}}",
+		 "hbe.com_m[1]"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": 2, \"com_m\": [0,0]}}", "hbe.com_m"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": 2}}", "hbe.com_m"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass_kg\": 2, \"com_m\": [0,0,0], "
+		 "\"inertia_kgm2\": [1e-3, 1e-3, 1]}}",
+		 "hbe.inertia_kgm2"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"preset\": \"tophat\"}}", "hbe.preset"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"preset\": \"ach\", \"mass_kg\": 2}}", "hbe"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": {\"mass\": 2}}", "hbe.mass"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"hbe\": 2}", "hbe"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"strength_percentile\": 120}", "strength_percentile"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"strength_percentile\": 4.9}", "strength_percentile"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"strength_percentile\": \"50\"}", "strength_percentile"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"fatigue\": \"exhausted\"}", "fatigue"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"label\": 7}", "label"},
+		{"{\"sex\": \"male\", \"activity\": \"walk\", \"colour\": \"red\"}", "colour"},
+		{"[1, 2]", ""},
+	};
+	for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+		struct sim_setup s;
+		char field[SIM_NAME_LEN] = "?", err[SIM_ERR_LEN] = "";
+		int rc = parse(cases[i].json, &s, field, err);
+		if (rc != SIM_EINVAL || strcmp(field, cases[i].field) != 0)
+			fail_msg("case %zu: rc %d field '%s' (want '%s'): %s", i, rc, field, cases[i].field, err);
+		if (cases[i].field[0])
+			assert_non_null(strstr(err, cases[i].field));
+	}
+	/* malformed JSON, NaN and Infinity are not JSON: a parse error */
+	struct sim_setup s;
+	char err[SIM_ERR_LEN];
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": ", &s, NULL, err), SIM_EPARSE);
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"walk\", \"strength_percentile\": NaN}", &s, NULL, err),
+			 SIM_EPARSE);
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"walk\", \"strength_percentile\": 1e999}", &s, NULL,
+			       err),
+			 SIM_EPARSE);
+	char label[300];
+	memset(label, 'x', sizeof label);
+	char big[512];
+	snprintf(big, sizeof big, "{\"sex\": \"male\", \"activity\": \"walk\", \"label\": \"%.200s\"}", label);
+	char field[SIM_NAME_LEN];
+	assert_int_equal(parse(big, &s, field, err), SIM_EINVAL);
+	assert_string_equal(field, "label");
+}
+
+static void test_canonical_round_trip(void **state)
+{
+	(void)state;
+	const char *in[] = {
+		"{\"label\": \"x\", \"fatigue\": \"mild\", \"activity\": \"walk\", \"sex\": \"female\", \"hbe\": "
+		"{\"com_m\": [0.04, 0.05, 0], \"mass_kg\": 2}}",
+		"{\"sex\": \"male\", \"activity\": \"prone\", \"hbe\": {\"preset\": \"ach\"}, \"strength_percentile\": 5}",
+		"{\"sex\": \"male\", \"activity\": \"run\"}",
+	};
+	for (size_t i = 0; i < sizeof in / sizeof in[0]; i++) {
+		struct sim_setup a, b;
+		assert_int_equal(parse(in[i], &a, NULL, NULL), 0);
+		char *t = sim_setup_to_json(&a);
+		assert_non_null(t);
+		assert_int_equal(parse(t, &b, NULL, NULL), 0);
+		char *t2 = sim_setup_to_json(&b);
+		assert_string_equal(t, t2);
+		assert_true(memcmp(&a.hbe, &b.hbe, sizeof a.hbe) == 0);
+		free(t);
+		free(t2);
+	}
+	/* key order and spacing do not matter */
+	struct sim_setup a, b;
+	parse("{\"sex\": \"male\", \"activity\": \"walk\", \"fatigue\": \"severe\"}", &a, NULL, NULL);
+	parse("{\"fatigue\":\"severe\",\"activity\":\"walk\",\"sex\":\"male\"}", &b, NULL, NULL);
+	char *ta = sim_setup_to_json(&a), *tb = sim_setup_to_json(&b);
+	assert_string_equal(ta, tb);
+	free(ta);
+	free(tb);
+}
+
+static void test_hash64_reference_values(void **state)
+{
+	(void)state;
+	/* published FNV-1a 64-bit test vectors */
+	assert_true(sim_hash64("", 0, SIM_HASH64_INIT) == 0xcbf29ce484222325ULL);
+	assert_true(sim_hash64("a", 1, SIM_HASH64_INIT) == 0xaf63dc4c8601ec8cULL);
+	assert_true(sim_hash64("foobar", 6, SIM_HASH64_INIT) == 0x85944171f73967e8ULL);
+	/* continuing a hash equals hashing the concatenation */
+	assert_true(sim_hash64("bar", 3, sim_hash64("foo", 3, SIM_HASH64_INIT)) == 0x85944171f73967e8ULL);
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_full_setup),
+		cmocka_unit_test(test_defaults_and_presets),
+		cmocka_unit_test(test_bad_setups_name_the_field),
+		cmocka_unit_test(test_canonical_round_trip),
+		cmocka_unit_test(test_hash64_reference_values),
+	};
+	return cmocka_run_group_tests(tests, setup, teardown);
+}
