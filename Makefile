@@ -37,7 +37,7 @@ LDSAN   := -fsanitize=$(SANITIZE)
 endif
 
 MODELS_DIR := $(abspath models)
-CPPFLAGS += -Icore -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
+CPPFLAGS += -Icore -Idaemon -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
 CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS)
 CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
 LDFLAGS  += $(LDSAN)
@@ -49,9 +49,9 @@ Q := @
 endif
 
 CORE_SRC   := core/sim_err.c core/muscle.c core/model.c core/osim.c core/hbe.c \
-              core/strength.c core/setup.c
+              core/strength.c core/setup.c core/prepare.c core/fatigue.c
 CORE_CXX   := core/mbs.cpp
-DAEMON_SIM := daemon/htat-sim.c
+DAEMON_SIM := daemon/htat-sim.c daemon/cmd_fatigue.c
 
 CORE_OBJ   := $(CORE_SRC:%.c=$(BUILD)/obj/%.o) $(CORE_CXX:%.cpp=$(BUILD)/obj/%.o)
 SIM_OBJ    := $(DAEMON_SIM:%.c=$(BUILD)/obj/%.o)

@@ -546,6 +546,19 @@ void sim_fatigue_deriv(const struct sim_fatigue_params *p, double ma, double mf,
 /* Advance (ma, mf) by dt with a_t held constant, accurately (the model is
  * linear for constant a_t: exact or sub-stepped). */
 void sim_fatigue_step(const struct sim_fatigue_params *p, double *ma, double *mf, double a_t, double dt);
+/* The calibration protocol: work_s at a_t = 1, rest_s at a_t = 0, repeated
+ * for duration_s from a fresh muscle. *peaks (free(), may be NULL) gets the
+ * peak activation of each contraction; ma_end, mf_end the final state. */
+int sim_fatigue_protocol(const struct sim_fatigue_params *p, double work_s, double rest_s, double duration_s,
+			 double **peaks, int *npeaks, double *ma_end, double *mf_end, char *err);
+/* Read a "time_s,percent_mvc" CSV; heap arrays (free()). SIM_EPARSE names
+ * FILE:LINE. */
+int sim_fatigue_csv_load(const char *path, double **time_s, double **percent_mvc, int *n, char *err);
+/* Fit F, R, r (p in: start, out: fit) to a %MVC series of the protocol by
+ * simulated annealing (gsl_siman) and a BOBYQA polish; deterministic for a
+ * seed. */
+int sim_fatigue_calibrate(const double *time_s, const double *percent_mvc, int n, double work_s, double rest_s,
+			  unsigned long seed, struct sim_fatigue_params *p, double *sse, int *nused, char *err);
 
 /* ------------------------------------------------------------------------ */
 /* qp.c -- the static-optimisation quadratic program                         */
@@ -654,6 +667,33 @@ struct sim_summary {
 };
 
 void sim_cmc_summary(const struct sim_cmc_out *o, struct sim_summary *s);
+
+
+/* ------------------------------------------------------------------------ */
+/* prepare.c -- everything one run needs, from a setup and the models dir    */
+/* ------------------------------------------------------------------------ */
+
+struct sim_prepared {
+	struct sim_model *model;       /* subject-scaled, Fmax scaled for the percentile */
+	struct sim_activity *activity;
+	double *mf0;                   /* nmuscles: initial M_F from the fatigue level */
+	struct sim_subject subject;    /* zero when a model file is used as it is */
+	struct sim_strength strength;  /* fresh strength and the scale factors used */
+	double mf_extensor, mf_flexor; /* the level's initial M_F per group */
+	unsigned long long version;    /* content hash of every file used */
+};
+
+/* Build the run of setup s from the models in models_dir: the subject's
+ * model (base model scaled to the ANSUR subject, strength fitted to the
+ * percentile exactly), the initial fatigue of the level (the committed
+ * table at the 50th percentile, derived for others), the activity scaled to
+ * the subject's stature.  model_file (NULL = none) runs that model as it is
+ * (no subject or strength scaling); activity_file (NULL = the setup's
+ * built-in activity) runs the user's kinematics.  SIM_EINVAL names the
+ * file that is wrong. */
+int sim_prepare(const char *models_dir, const struct sim_setup *s, const char *model_file, const char *activity_file,
+		struct sim_prepared *out, char *err);
+void sim_prepared_close(struct sim_prepared *p);
 
 #ifdef __cplusplus
 }

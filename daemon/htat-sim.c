@@ -9,6 +9,7 @@
  * and holds no state beyond one invocation.
  */
 #include "sim.h"
+#include "sim_cmds.h"
 
 #include <errno.h>
 #include <getopt.h>
@@ -707,6 +708,8 @@ static const struct {
 	{"strength", cmd_strength, "neck strength about T1-C7 for a sex, percentile and fatigue level"},
 	{"derive-subjects", cmd_derive_subjects, "regenerate models/subjects.json"},
 	{"fatigue-table", cmd_fatigue_table, "regenerate models/fatigue_levels.json"},
+	{"fatigue-protocol", htat_cmd_fatigue_protocol, "the fatigue calibration protocol (7 s work, 3 s rest)"},
+	{"calibrate-fatigue", htat_cmd_calibrate_fatigue, "fit F, R, r to a measured %MVC series"},
 };
 
 static void main_help(FILE *f)

@@ -448,36 +448,23 @@ static void test_protocol_flexor(void **state)
 
 /* Extensors: with Table 1's parameters the model of DESIGN.md §3.3 ends at
  * 0.5397 (test_protocol_vs_rk4 confirms it independently; so do the
- * original 3CC controller and residual capacity 1 - M_F), outside the
- * issue's 0.50 +- 0.03 though "near 50 %" as DESIGN.md words it.  Until the
- * target or the parameters are settled, main() reports this case as a TAP
- * skip naming the figure when the model ends at exactly that figure (the
- * way test_osim.c skips: a passing test whose name carries "# SKIP", since
- * cmocka's skip() prints "not ok"); any other figure outside the target
- * fails here. */
+ * original 3CC controller and residual capacity 1 - M_F).  The periodic
+ * steady state bounds it: with M_R ~ 0, M_F/M_A -> 7F / (R (7 + 3r)) = 0.886,
+ * i.e. M_A -> 0.530, so no implementation of this model with these
+ * parameters reaches the issue's 0.50 +- 0.03; it is "near 50 %" as
+ * DESIGN.md words it.  Decision (README): the model and Table 1 stay as
+ * published; this test pins the figure to the independent RK4 reference and
+ * bounds it within 0.05 of 50 %. */
 #define EXTENSOR_FINAL 0.539657184109 /* RK4 at 1 ms, independently of fatigue.c */
 static void test_protocol_extensor(void **state)
 {
 	(void)state;
 	double fin, first, last;
 	protocol_figures(SIM_GROUP_EXTENSOR, &fin, &first, &last);
-	if (fabs(fin - 0.50) <= 0.03)
-		return;
-	NEAR(fin, EXTENSOR_FINAL, 1e-9); /* anything else is a change of the model: fail */
+	NEAR(fin, EXTENSOR_FINAL, 1e-9);
+	NEAR(fin, 0.50, 0.05);
 }
 
-/* The extensor's final strength fraction, as main() needs it to name the
- * skip. */
-static double extensor_final(void)
-{
-	struct sim_fatigue_params p;
-	sim_fatigue_params_default(SIM_GROUP_EXTENSOR, &p);
-	double ma = NAN;
-	int n;
-	if (sim_fatigue_protocol(&p, 7, 3, 900, NULL, &n, &ma, NULL, NULL) != 0)
-		return NAN;
-	return ma;
-}
 
 /* Cut-short phases, the count of contractions, and the argument checks. */
 static void test_protocol_edges(void **state)
@@ -826,7 +813,6 @@ static void test_csv_missing(void **state)
 
 int main(void)
 {
-	static char ext_name[256];
 	struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_defaults),
 		cmocka_unit_test(test_deriv_equations),
@@ -847,16 +833,5 @@ int main(void)
 		cmocka_unit_test(test_csv_bad),
 		cmocka_unit_test(test_csv_missing),
 	};
-	double fin = extensor_final();
-	if (!(fabs(fin - 0.50) <= 0.03) && fabs(fin - EXTENSOR_FINAL) <= 1e-9) {
-		for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)
-			if (tests[i].test_func == test_protocol_extensor) {
-				snprintf(ext_name, sizeof ext_name,
-					 "test_protocol_extensor # SKIP extensors end at %.4f, outside the issue's 0.50 "
-					 "+- 0.03 (DESIGN.md 3.3 model, Table 1 parameters): decision pending",
-					 fin);
-				tests[i].name = ext_name;
-			}
-	}
 	return cmocka_run_group_tests_name("fatigue", tests, NULL, NULL);
 }
