@@ -49,7 +49,7 @@ Q := @
 endif
 
 CORE_SRC   := core/sim_err.c core/muscle.c core/model.c core/osim.c core/hbe.c \
-              core/strength.c core/setup.c core/prepare.c core/fatigue.c
+              core/strength.c core/setup.c core/fatigue.c
 CORE_CXX   := core/mbs.cpp
 DAEMON_SIM := daemon/htat-sim.c daemon/cmd_fatigue.c
 
