@@ -19,7 +19,10 @@ PKGS    := jansson libxml-2.0 gsl nlopt
 PKG_CFLAGS := $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(PKGS) 2>/dev/null))
 # Simbody's own flags (C++ only; its -std is replaced by ours)
 SIMBODY_CFLAGS := $(filter-out -std=%,$(patsubst -I%,-isystem %,$(shell pkg-config --cflags simbody 2>/dev/null)))
-PKG_LIBS   := $(shell pkg-config --libs simbody $(PKGS) 2>/dev/null) -lglpk -lm
+# SUNDIALS comes first: libSimTKmath carries an old private copy of CVODE's
+# N_Vector symbols, and the executable must bind to SUNDIALS 6's.
+PKG_LIBS   := -lsundials_cvode -lsundials_nvecserial \
+              $(shell pkg-config --libs simbody $(PKGS) 2>/dev/null) -lglpk -lm
 CMOCKA_CFLAGS := $(shell pkg-config --cflags cmocka 2>/dev/null)
 CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null)
 
@@ -49,9 +52,10 @@ Q := @
 endif
 
 CORE_SRC   := core/sim_err.c core/muscle.c core/model.c core/osim.c core/hbe.c \
-              core/strength.c core/setup.c core/fatigue.c
+              core/strength.c core/setup.c core/fatigue.c \
+              core/prepare.c core/sto.c core/activity.c core/qp.c core/cmc.c
 CORE_CXX   := core/mbs.cpp
-DAEMON_SIM := daemon/htat-sim.c daemon/cmd_fatigue.c
+DAEMON_SIM := daemon/htat-sim.c daemon/cmd_fatigue.c daemon/cmd_run.c daemon/cmd_activity.c
 
 CORE_OBJ   := $(CORE_SRC:%.c=$(BUILD)/obj/%.o) $(CORE_CXX:%.cpp=$(BUILD)/obj/%.o)
 SIM_OBJ    := $(DAEMON_SIM:%.c=$(BUILD)/obj/%.o)

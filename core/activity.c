@@ -45,10 +45,6 @@
 /* Proposed for sim.h, section "activity.c" (sim.h is not this file's to
  * edit; cmd_activity.c and the tests repeat these identical declarations
  * until it carries them). */
-int sim_butter4_design(double fc_hz, double fs_hz, double sos[10], char *err);
-int sim_filtfilt(const double sos[10], int pad, const double *x, int n, double *y, char *err);
-struct sim_table *sim_activity_derive(const char *kind, const struct sim_table *trc, const char *source,
-				      const struct sim_model *m, char *err);
 
 /* The torso columns of an activity file, in sim_torso_fn's q order. */
 const char *const sim_torso_columns[SIM_TORSO_NQ] = {"torso_rz", "torso_rx", "torso_ry",

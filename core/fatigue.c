@@ -52,11 +52,6 @@
 
 /* Not in sim.h yet (see the report): the protocol, the CSV reader and the
  * calibration. */
-int sim_fatigue_protocol(const struct sim_fatigue_params *p, double work_s, double rest_s, double duration_s,
-			 double **peaks, int *npeaks, double *ma_end, double *mf_end, char *err);
-int sim_fatigue_csv_load(const char *path, double **time_s, double **percent_mvc, int *n, char *err);
-int sim_fatigue_calibrate(const double *time_s, const double *percent_mvc, int n, double work_s, double rest_s,
-			  unsigned long seed, struct sim_fatigue_params *p, double *sse, int *nused, char *err);
 
 /* ---- parameters ---------------------------------------------------------- */
 

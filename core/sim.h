@@ -522,6 +522,17 @@ void sim_activity_eval(const struct sim_activity *a, double t, double *q, double
 /* The torso's pose, rate and acceleration; signature of sim_torso_fn with
  * ud = the activity, so it can be passed to sim_mbs_set_torso(). */
 void sim_activity_torso(double t, double q[6], double qd[6], double qdd[6], void *ud);
+/* A 4th-order Butterworth low-pass as two biquads (bilinear transform,
+ * pre-warped): sos = {b0 b1 b2 a1 a2} x 2. */
+int sim_butter4_design(double fc_hz, double fs_hz, double sos[10], char *err);
+/* Zero-phase filtering (forward and backward) with reflection padding of
+ * pad samples at each end; y may not alias x. */
+int sim_filtfilt(const double sos[10], int pad, const double *x, int n, double *y, char *err);
+/* Derive an activity table ("walk", "run" from a .trc marker table,
+ * "prone" without one) as models/activities/README.md describes; source
+ * names the input in the header. */
+struct sim_table *sim_activity_derive(const char *kind, const struct sim_table *trc, const char *source,
+				      const struct sim_model *m, char *err);
 
 /* ------------------------------------------------------------------------ */
 /* fatigue.c -- the three-compartment muscle fatigue model (DESIGN.md §3.3)  */

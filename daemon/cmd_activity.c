@@ -29,8 +29,6 @@
 
 /* Proposed for sim.h, section "activity.c" (repeated from core/activity.c
  * until sim.h declares it). */
-struct sim_table *sim_activity_derive(const char *kind, const struct sim_table *trc, const char *source,
-				      const struct sim_model *m, char *err);
 
 #define CMD "derive-activity"
 

@@ -703,11 +703,13 @@ static const struct {
 	int (*fn)(int, char **);
 	const char *what;
 } commands[] = {
+	{"run", htat_cmd_run, "run one simulation: CMC with fatigue, joint reactions, summary"},
 	{"import-osim", cmd_import_osim, "convert an OpenSim neck model to HTAT's model JSON"},
 	{"model", cmd_model, "print a subject's model: masses, centres of mass, muscles"},
 	{"strength", cmd_strength, "neck strength about T1-C7 for a sex, percentile and fatigue level"},
 	{"derive-subjects", cmd_derive_subjects, "regenerate models/subjects.json"},
 	{"fatigue-table", cmd_fatigue_table, "regenerate models/fatigue_levels.json"},
+	{"derive-activity", htat_cmd_derive_activity, "derive models/activities/ from marker data (walk, run, prone)"},
 	{"fatigue-protocol", htat_cmd_fatigue_protocol, "the fatigue calibration protocol (7 s work, 3 s rest)"},
 	{"calibrate-fatigue", htat_cmd_calibrate_fatigue, "fit F, R, r to a measured %MVC series"},
 };

@@ -16,5 +16,9 @@ fi
 	--unscale spine,ribcage,rclavicle,lclavicle,rscapula,lscapula=0.8912 \
 	--vertebra-gyration 0.015 --stature 1.755
 HTAT_MODELS=models "$SIM" derive-subjects -o models/subjects.json
+K=../shared/data/kinematics
+HTAT_MODELS=models "$SIM" derive-activity --trc $K/subject01_walk1.trc --kind walk -o models/activities/walk.sto >/dev/null
+HTAT_MODELS=models "$SIM" derive-activity --trc $K/subject02_running.trc --kind run -o models/activities/run.sto >/dev/null
+HTAT_MODELS=models "$SIM" derive-activity --kind prone -o models/activities/prone.sto >/dev/null
 HTAT_MODELS=models "$SIM" fatigue-table -o models/fatigue_levels.json
-echo "derive.sh: models/hyoid.json, subjects.json and fatigue_levels.json regenerated" >&2
+echo "derive.sh: models/hyoid.json, subjects.json, fatigue_levels.json and activities/ regenerated" >&2

@@ -6,7 +6,7 @@
 set -eu
 
 BUILD_PKGS="gcc g++ make pkg-config libsimbody-dev libjansson-dev libxml2-dev \
-libglpk-dev libnlopt-dev libgsl-dev"
+libglpk-dev libnlopt-dev libgsl-dev libsundials-dev"
 TEST_PKGS="libcmocka-dev jq"
 
 case "${1:-test}" in

@@ -32,10 +32,6 @@
 #include "sim.h"
 
 /* Proposed for sim.h (declared identically in core/activity.c). */
-int sim_butter4_design(double fc_hz, double fs_hz, double sos[10], char *err);
-int sim_filtfilt(const double sos[10], int pad, const double *x, int n, double *y, char *err);
-struct sim_table *sim_activity_derive(const char *kind, const struct sim_table *trc, const char *source,
-				      const struct sim_model *m, char *err);
 
 #ifndef HTAT_MODELS_DIR
 #define HTAT_MODELS_DIR "models"

@@ -1,0 +1,72 @@
+/*
+ * bench_cmc.c -- wall time per simulated second of computed muscle control
+ * for walk, run and prone (male 50th, 2 kg HBE 4 cm anterior, median of 5
+ * runs), and the shares of optimisation, integration and reaction analysis.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "sim.h"
+
+static double now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
+int main(void)
+{
+	const char *acts[] = {"walk", "run", "prone"};
+	for (int i = 0; i < 3; i++) {
+		struct sim_setup s;
+		memset(&s, 0, sizeof s);
+		s.sex = SIM_MALE;
+		snprintf(s.activity, sizeof s.activity, "%s", acts[i]);
+		s.strength_percentile = 50;
+		s.hbe.mass_kg = 2.0;
+		s.hbe.com_m[0] = 0.04;
+		s.hbe.com_m[1] = 0.02;
+		sim_hbe_default_inertia(2.0, s.hbe.inertia_kgm2);
+		char err[SIM_ERR_LEN];
+		struct sim_prepared pp;
+		if (sim_prepare(HTAT_MODELS_DIR, &s, NULL, NULL, &pp, err) != 0) {
+			fprintf(stderr, "bench: %s\n", err);
+			return 1;
+		}
+		double wall[5], opt = 0, integ = 0, react = 0, simt = 0;
+		long rhs = 0, qpit = 0;
+		int frames = 0;
+		for (int r = 0; r < 5; r++) {
+			struct sim_cmc_out *o = NULL;
+			double t0 = now();
+			if (sim_cmc_run(pp.model, &s.hbe, pp.activity, pp.mf0, NULL, &o, err) != 0) {
+				fprintf(stderr, "bench: %s\n", err);
+				return 1;
+			}
+			wall[r] = now() - t0;
+			simt = o->t[o->nframes - 1] - o->t[0];
+			opt += o->time_opt, integ += o->time_integ, react += o->time_react;
+			rhs += o->rhs_evals, qpit += o->qp_iterations;
+			frames = o->nframes;
+			sim_cmc_out_free(o);
+		}
+		qsort(wall, 5, sizeof wall[0], cmp);
+		double tot = opt + integ + react;
+		printf("cmc %-5s %.3f s simulated: %.3f s wall per simulated second (median of 5); "
+		       "optimisation %.0f %%, integration %.0f %%, reactions %.0f %%; %ld rhs and %ld QP iterations per run, "
+		       "%d frames\n",
+		       acts[i], simt, wall[2] / simt, 100 * opt / tot, 100 * integ / tot, 100 * react / tot, rhs / 5,
+		       qpit / 5, frames);
+		sim_prepared_close(&pp);
+	}
+	return 0;
+}
