@@ -26,13 +26,19 @@
  * the bounds allow, where the multipliers are huge or not unique and few
  * variables are free -- and the active-set method does not care: it adds
  * one violated bound at a time, dropping bounds whose multipliers would
- * turn negative, in finitely many steps, each an exact linear solve.  Its
- * result is handed back to phase 1 as a warm start for the final check.
+ * turn negative, in finitely many steps, each an exact linear solve (with
+ * an expensive slack on each row when the rows are dependent).  Its final
+ * active set is solved once more by a pivoted QR, which keeps A x - b
+ * small when huge multipliers would make x(lambda) lose digits; failing
+ * that, its multipliers go back to phase 1 for a final few iterations.  In
+ * CMC's problems free reserves make the dual strongly concave, and phase 2
+ * has been seen to run only with reserves at their limits.
  *
  * Every iterate x(lambda) satisfies stationarity, complementarity and the
- * bounds exactly; a solve succeeds when the remaining KKT condition,
- * A x = b, holds to |A x - b|_inf <= 1e-10 (1 + |b|_inf) (or to the
- * round-off floor of the product, when that is larger).  Infeasibility is
+ * bounds exactly (the QR solution to round-off); a solve succeeds when the
+ * remaining KKT condition, A x = b, holds to |A x - b|_inf <= 1e-10 (1 +
+ * |b|_inf) (or to the round-off floor of the product, when that is
+ * larger).  Infeasibility is
  * reported with a Farkas certificate: a direction d with d^T b larger than
  * the largest d^T A x over the box proves that no x within the bounds meets
  * the equalities, and bounds |A x - b|_inf from below by the gap / |d|_1.
@@ -368,35 +374,28 @@ static double sim_qp_certificate(const struct sim_qp *q, const double *d, const 
  *                                    over u from c_i to c_i + s_i| >= 0;
  * both are sums of non-negative terms, so they keep their relative
  * accuracy however small the increase is.  Each term is formed for s_i >= 0
- * (mirroring u -> -u, [lb, ub] -> [-ub, -lb] otherwise) without branches:
- * the clamp enters the box after max(0, l - c) and can then travel
- * room = max(0, h - max(c, l)). */
+ * (mirroring u -> -u, [lb, ub] -> [-ub, -lb] otherwise): the clamp enters
+ * the box after max(0, l - c) and can then travel room = max(0, h - max(c,
+ * l)). */
 static void sim_qp_along(const struct sim_qp *q, const double *w, const double *lb, const double *ub, double p0,
 			 double t, double *dg, double *slope)
 {
-	double sk0 = 0, sk1 = 0, sd0 = 0, sd1 = 0;
+	double sk = 0, sd = 0;
 	for (int i = 0; i < q->n; i++) {
 		double s = t * q->ad[i] * q->inv2w[i];
 		int neg = s < 0;
 		double u = neg ? -q->c[i] : q->c[i];
 		double l = neg ? -ub[i] : lb[i];
 		double h = neg ? -lb[i] : ub[i];
-		double as = fabs(s);
-		double travel = as - sim_qp_max(0, l - u);
-		travel = u < h && travel > 0 ? travel : 0;
+		/* room is 0 when u >= h, so dx and k are then 0 too */
+		double travel = sim_qp_max(0, fabs(s) - sim_qp_max(0, l - u));
 		double room = sim_qp_max(0, h - sim_qp_max(u, l));
 		double dx = sim_qp_min(travel, room);
-		double k = dx * (travel - 0.5 * dx);
-		if (i & 1) {
-			sk1 += 2 * w[i] * k;
-			sd1 += fabs(q->ad[i]) * dx;
-		} else {
-			sk0 += 2 * w[i] * k;
-			sd0 += fabs(q->ad[i]) * dx;
-		}
+		sk += 2 * w[i] * (dx * (travel - 0.5 * dx));
+		sd += fabs(q->ad[i]) * dx;
 	}
-	*dg = t * p0 - (sk0 + sk1);
-	*slope = p0 - (sd0 + sd1);
+	*dg = t * p0 - sk;
+	*slope = p0 - sd;
 }
 
 /* Step length along q->dl: Armijo backtracking with quadratic

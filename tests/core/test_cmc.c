@@ -58,10 +58,7 @@ static struct sim_cmc_out *run(const struct sim_setup *s, struct sim_summary *su
 }
 
 /* Tracking RMS < 0.5 deg and reserves < 5 % of the peak net moment, for
- * every activity, with no HBE and with 4 kg 10 cm anterior of the head.
- * Running does not reach 0.5 deg yet (about 0.9 deg, the axial rotation
- * masters lag); it is held to 1.5 deg here so it cannot get worse unseen,
- * and the README and the issue say so. */
+ * every activity, with no HBE and with 4 kg 10 cm anterior of the head. */
 static void test_tracking_and_reserves(void **state)
 {
 	(void)state;
@@ -78,7 +75,7 @@ static void test_tracking_and_reserves(void **state)
 				      acts[i], sim_sex_name(s.sex), s.hbe.mass_kg, sum.tracking_rms_deg,
 				      sum.tracking_max_deg, sum.reserve_peak_Nm, sum.net_moment_peak_Nm,
 				      sum.t1c7_impulse_Ns, sum.t1c7_peak_N);
-			assert_true(sum.tracking_rms_deg < (i == 1 ? 1.5 : 0.5));
+			assert_true(sum.tracking_rms_deg < 0.5);
 			assert_true(sum.reserve_peak_Nm < 0.05 * sum.net_moment_peak_Nm);
 			assert_true(sum.t1c7_impulse_Ns > 0 && isfinite(sum.t1c7_impulse_Ns));
 			sim_cmc_out_free(o);
