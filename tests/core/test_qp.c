@@ -24,7 +24,9 @@
  *     1e-4 on activations and 1e-4 relative on reserve torques (which can
  *     reach 100 N m and dominate f) are the agreement asked for; the
  *     identity f(x') - f(x) - lambda^T A (x' - x) >= sum w (x' - x)^2
- *     (strong convexity) checks that any difference is SLSQP's excess;
+ *     (strong convexity) checks that any difference is SLSQP's excess.
+ *     The reference is the best of three SLSQP starts: from one start it
+ *     sometimes stops early (see slsqp());
  *   - closed form: x - x* = P (A x - b) with P = W^-1 A^T (A W^-1 A^T)^-1,
  *     so |x - x*|_inf <= |P|_inf 1e-10 (1 + |b|_inf) plus round-off;
  *   - KKT: stationarity on the free variables and the signs of the bound
