@@ -49,10 +49,15 @@ void sim_cmc_opts_default(struct sim_cmc_opts *o)
 	o->window = 0.010;
 	o->kp = 100;
 	o->kv = 20;
-	o->reserve_opt = 1.0;
+	/* 0.1 N m: a reserve torque of 0.1 N m costs as much as one muscle at
+	 * full activation, so reserves stay near zero (they would otherwise
+	 * take load from muscles that fatigue makes costlier, and they enter
+	 * the joint reactions as mobility forces) */
+	o->reserve_opt = 0.1;
 	o->min_control = 0.02;
-	o->rtol = 1e-6;
-	o->atol = 1e-8;
+	/* CVODE: the T1-C7 impulse agrees with 1e-6 / 1e-8 to 4e-6 relative */
+	o->rtol = 1e-5;
+	o->atol = 1e-7;
 }
 
 struct cmc {

@@ -582,9 +582,13 @@ struct sim_qp;
 
 struct sim_qp *sim_qp_new(int n, int m);
 void sim_qp_free(struct sim_qp *q);
-/* x: in = a starting point or NULL, out = the solution. The dual from the
- * previous solve is kept as a warm start. Returns 0; SIM_ENUMERIC when the
- * constraints cannot be met within the bounds (err says by how much). */
+/* x (not NULL): out = the solution; in = a starting point, used only when
+ * the solver holds no multipliers yet (first solve, or after a failure) and
+ * only if finite and within the bounds. The multipliers of the previous
+ * solve are the warm start. Returns 0; SIM_EINVAL for bad input (x
+ * untouched); SIM_ENUMERIC when the constraints cannot be met within the
+ * bounds (err gives a proven lower bound of the residual). sim_qp_new
+ * takes 1 <= n <= 2^20 and 0 <= m <= 64. */
 int sim_qp_solve(struct sim_qp *q, const double *w, const double *A, const double *b, const double *lb,
 		 const double *ub, double *x, char *err);
 /* Iterations of the last solve (for the benchmark). */
@@ -632,7 +636,7 @@ char *sim_setup_to_json(const struct sim_setup *s);
 struct sim_cmc_opts {
 	double window;       /* s, 0.010 */
 	double kp, kv;       /* 100 s^-2, 20 s^-1 */
-	double reserve_opt;  /* N m: reserve cost (tau / reserve_opt)^2, 1 */
+	double reserve_opt;  /* N m: reserve cost (tau / reserve_opt)^2, 0.1 */
 	double min_control;  /* lower bound of muscle controls, 0.02 */
 	double rtol, atol;   /* CVODE tolerances */
 	/* Called after every window with the fraction done; may be NULL. A
