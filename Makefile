@@ -51,11 +51,11 @@ else
 Q := @
 endif
 
-CORE_SRC   := core/sim_err.c core/muscle.c core/model.c core/osim.c core/hbe.c \
+CORE_SRC   := core/sim_err.c core/fileio.c core/muscle.c core/model.c core/osim.c core/hbe.c \
               core/strength.c core/setup.c core/fatigue.c \
               core/prepare.c core/sto.c core/activity.c core/qp.c core/cmc.c
 CORE_CXX   := core/mbs.cpp
-DAEMON_SIM := daemon/htat-sim.c daemon/cmd_fatigue.c daemon/cmd_run.c daemon/cmd_activity.c
+DAEMON_SIM := daemon/htat-sim.c daemon/cli.c daemon/cmd_fatigue.c daemon/cmd_run.c daemon/cmd_activity.c
 
 CORE_OBJ   := $(CORE_SRC:%.c=$(BUILD)/obj/%.o) $(CORE_CXX:%.cpp=$(BUILD)/obj/%.o)
 SIM_OBJ    := $(DAEMON_SIM:%.c=$(BUILD)/obj/%.o)

@@ -1137,44 +1137,7 @@ int sim_model_save(const struct sim_model *m, const char *path, char *err)
 	char *text = sim_model_to_json(m);
 	if (text == NULL)
 		return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
-	size_t n = strlen(path);
-	char *tmp = malloc(n + 16);
-	if (tmp == NULL) {
-		free(text);
-		return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
-	}
-	memcpy(tmp, path, n);
-	memcpy(tmp + n, ".tmp.XXXXXX", 12);
-	int fd = mkstemp(tmp);
-	if (fd < 0) {
-		rc = sim_error(err, SIM_EIO, "%s: cannot create a temporary file: %s", path, strerror(errno));
-		free(tmp);
-		free(text);
-		return rc;
-	}
-	size_t len = strlen(text), off = 0;
-	rc = 0;
-	while (off < len) {
-		ssize_t w = write(fd, text + off, len - off);
-		if (w < 0 && errno == EINTR)
-			continue;
-		if (w <= 0) {
-			rc = sim_error(err, SIM_EIO, "%s: write: %s", path, strerror(errno));
-			break;
-		}
-		off += (size_t)w;
-	}
-	if (rc == 0 && fchmod(fd, 0644) != 0)
-		rc = sim_error(err, SIM_EIO, "%s: chmod: %s", path, strerror(errno));
-	if (rc == 0 && fsync(fd) != 0)
-		rc = sim_error(err, SIM_EIO, "%s: fsync: %s", path, strerror(errno));
-	if (close(fd) != 0 && rc == 0)
-		rc = sim_error(err, SIM_EIO, "%s: close: %s", path, strerror(errno));
-	if (rc == 0 && rename(tmp, path) != 0)
-		rc = sim_error(err, SIM_EIO, "%s: rename: %s", path, strerror(errno));
-	if (rc != 0)
-		unlink(tmp);
-	free(tmp);
+	rc = sim_write_atomic(path, text, strlen(text), err);
 	free(text);
 	return rc;
 }

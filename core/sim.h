@@ -53,6 +53,9 @@ enum sim_errcode {
 const char *sim_strerror(int code);
 /* Symbolic name ("SIM_EINVAL"); never NULL, static. */
 const char *sim_errname(int code);
+/* fileio.c: write len bytes to path atomically (temp file beside it,
+ * fsync, rename; mode 0644). 0 or SIM_EIO/SIM_ENOMEM naming the path. */
+int sim_write_atomic(const char *path, const void *data, size_t len, char *err);
 /* Write a formatted message into err (if not NULL) and return code. */
 int sim_error(char *err, int code, const char *fmt, ...)
 #if defined(__GNUC__)

@@ -909,43 +909,7 @@ int sim_sto_write(const struct sim_table *t, const char *path, char *err)
 		free(b.p);
 		return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
 	}
-	size_t n = strlen(path);
-	char *tmp = malloc(n + 16);
-	if (tmp == NULL) {
-		free(b.p);
-		return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
-	}
-	memcpy(tmp, path, n);
-	memcpy(tmp + n, ".tmp.XXXXXX", 12);
-	int fd = mkstemp(tmp);
-	if (fd < 0) {
-		rc = sim_error(err, SIM_EIO, "%s: cannot create a temporary file: %s", path, strerror(errno));
-		free(tmp);
-		free(b.p);
-		return rc;
-	}
-	size_t off = 0;
-	while (off < b.len) {
-		ssize_t w = write(fd, b.p + off, b.len - off);
-		if (w < 0 && errno == EINTR)
-			continue;
-		if (w <= 0) {
-			rc = sim_error(err, SIM_EIO, "%s: write: %s", path, strerror(errno));
-			break;
-		}
-		off += (size_t)w;
-	}
-	if (rc == 0 && fchmod(fd, 0644) != 0)
-		rc = sim_error(err, SIM_EIO, "%s: chmod: %s", path, strerror(errno));
-	if (rc == 0 && fsync(fd) != 0)
-		rc = sim_error(err, SIM_EIO, "%s: fsync: %s", path, strerror(errno));
-	if (close(fd) != 0 && rc == 0)
-		rc = sim_error(err, SIM_EIO, "%s: close: %s", path, strerror(errno));
-	if (rc == 0 && rename(tmp, path) != 0)
-		rc = sim_error(err, SIM_EIO, "%s: rename: %s", path, strerror(errno));
-	if (rc != 0)
-		unlink(tmp);
-	free(tmp);
+	rc = sim_write_atomic(path, b.p, b.len, err);
 	free(b.p);
 	return rc;
 }

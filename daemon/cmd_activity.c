@@ -23,36 +23,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#ifndef HTAT_MODELS_DIR
-#define HTAT_MODELS_DIR "/usr/share/htat/models"
-#endif
 
 /* Proposed for sim.h, section "activity.c" (repeated from core/activity.c
  * until sim.h declares it). */
 
 #define CMD "derive-activity"
-
-static int usage(const char *fmt, ...)
-#if defined(__GNUC__)
-	__attribute__((format(printf, 1, 2)))
-#endif
-	;
-static int usage(const char *fmt, ...)
-{
-	va_list ap;
-	fprintf(stderr, "htat-sim %s: ", CMD);
-	va_start(ap, fmt);
-	vfprintf(stderr, fmt, ap);
-	va_end(ap);
-	fprintf(stderr, " (see 'htat-sim %s --help')\n", CMD);
-	return 2;
-}
-
-static int failure(const char *msg)
-{
-	fprintf(stderr, "htat-sim %s: %s\n", CMD, msg);
-	return 1;
-}
 
 /* Header lines "key=number" of t as JSON numbers, the rest skipped. */
 static void header_numbers(const struct sim_table *t, json_t *obj)
@@ -113,7 +88,7 @@ int htat_cmd_derive_activity(int argc, char **argv)
 			break;
 		case 'k':
 			if (strcmp(optarg, "walk") != 0 && strcmp(optarg, "run") != 0 && strcmp(optarg, "prone") != 0)
-				return usage("--kind: expected walk, run or prone, got '%s'", optarg);
+				return cli_usage(CMD, "--kind: expected walk, run or prone, got '%s'", optarg);
 			kind = optarg;
 			break;
 		case 'o':
@@ -126,39 +101,38 @@ int htat_cmd_derive_activity(int argc, char **argv)
 			fputs(help, stdout);
 			return 0;
 		case ':':
-			return usage("option '%s' needs a value", argv[optind - 1]);
+			return cli_usage(CMD, "option '%s' needs a value", argv[optind - 1]);
 		default:
-			return usage("unknown option '%s'", argv[optind - 1]);
+			return cli_usage(CMD, "unknown option '%s'", argv[optind - 1]);
 		}
 	}
 	if (optind < argc)
-		return usage("unexpected argument '%s'", argv[optind]);
+		return cli_usage(CMD, "unexpected argument '%s'", argv[optind]);
 	if (kind == NULL)
-		return usage("--kind is required (walk, run or prone)");
+		return cli_usage(CMD, "--kind is required (walk, run or prone)");
 	if (out == NULL)
-		return usage("-o/--output is required");
+		return cli_usage(CMD, "-o/--output is required");
 	int gait = strcmp(kind, "prone") != 0;
 	if (gait && trc_path == NULL)
-		return usage("--trc is required for --kind %s", kind);
+		return cli_usage(CMD, "--trc is required for --kind %s", kind);
 	if (!gait && trc_path != NULL)
-		return usage("--trc: prone is derived from no input file");
+		return cli_usage(CMD, "--trc: prone is derived from no input file");
 
 	char err[SIM_ERR_LEN], p[4096];
 	if (model == NULL) {
-		const char *d = getenv("HTAT_MODELS");
-		snprintf(p, sizeof p, "%s/hyoid.json", d != NULL && *d ? d : HTAT_MODELS_DIR);
+		snprintf(p, sizeof p, "%s/hyoid.json", cli_models_dir());
 		model = p;
 	}
 	struct sim_model *m = sim_model_load(model, err);
 	if (m == NULL)
-		return failure(err);
+		return cli_fail(CMD, err);
 	struct sim_table *trc = NULL;
 	const char *source = NULL;
 	if (gait) {
 		trc = sim_trc_read(trc_path, err);
 		if (trc == NULL) {
 			sim_model_free(m);
-			return failure(err);
+			return cli_fail(CMD, err);
 		}
 		const char *slash = strrchr(trc_path, '/');
 		source = slash != NULL ? slash + 1 : trc_path;
@@ -167,16 +141,16 @@ int htat_cmd_derive_activity(int argc, char **argv)
 	sim_table_free(trc);
 	sim_model_free(m);
 	if (t == NULL)
-		return failure(err);
+		return cli_fail(CMD, err);
 	if (sim_sto_write(t, out, err) != 0) {
 		sim_table_free(t);
-		return failure(err);
+		return cli_fail(CMD, err);
 	}
 	json_t *j = json_pack("{s:s, s:s, s:i, s:f}", "activity", kind, "output", out, "rows", t->nrows,
 			      "duration_s", sim_table_get(t, t->nrows - 1, 0) - sim_table_get(t, 0, 0));
 	if (j == NULL) {
 		sim_table_free(t);
-		return failure("out of memory");
+		return cli_fail(CMD, "out of memory");
 	}
 	header_numbers(t, j);
 	sim_table_free(t);

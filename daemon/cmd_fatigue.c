@@ -24,43 +24,6 @@
 /* core/fatigue.c; these move to sim.h (identical prototypes, so both may
  * stay meanwhile). */
 
-#define EXIT_USAGE 2
-
-static int usage_error(const char *cmd, const char *fmt, ...)
-#if defined(__GNUC__)
-	__attribute__((format(printf, 2, 3)))
-#endif
-	;
-/* Print "htat-sim CMD: message (see ...)" and return the usage exit code. */
-static int usage_error(const char *cmd, const char *fmt, ...)
-{
-	va_list ap;
-	fprintf(stderr, "htat-sim %s: ", cmd);
-	va_start(ap, fmt);
-	vfprintf(stderr, fmt, ap);
-	va_end(ap);
-	fprintf(stderr, " (see 'htat-sim %s --help')\n", cmd);
-	return EXIT_USAGE;
-}
-
-static int fail(const char *cmd, const char *msg)
-{
-	fprintf(stderr, "htat-sim %s: %s\n", cmd, msg);
-	return EXIT_FAILURE;
-}
-
-/* Parse a whole string as a finite double. */
-static int parse_double(const char *s, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (end == s || *end != '\0' || errno != 0 || !isfinite(v))
-		return -1;
-	*out = v;
-	return 0;
-}
-
 static int parse_group(const char *s, enum sim_group *g)
 {
 	if (strcmp(s, "extensor") == 0)
@@ -77,17 +40,6 @@ static const char *group_name(enum sim_group g)
 	return g == SIM_GROUP_EXTENSOR ? "extensor" : "flexor";
 }
 
-static int print_json(json_t *j)
-{
-	if (j == NULL) {
-		fputs("htat-sim: out of memory building the JSON output\n", stderr);
-		return EXIT_FAILURE;
-	}
-	int rc = json_dumpf(j, stdout, JSON_INDENT(2) | JSON_REAL_PRECISION(12));
-	fputc('\n', stdout);
-	json_decref(j);
-	return rc == 0 ? 0 : EXIT_FAILURE;
-}
 
 /* ---- fatigue-protocol ------------------------------------------------------ */
 
@@ -111,20 +63,20 @@ int htat_cmd_fatigue_protocol(int argc, char **argv)
 		switch (c) {
 		case 'g':
 			if (parse_group(optarg, &g) != 0)
-				return usage_error(cmd, "--group: expected extensor or flexor, got '%s'", optarg);
+				return cli_usage(cmd, "--group: expected extensor or flexor, got '%s'", optarg);
 			have_group = 1;
 			break;
 		case 'm':
-			if (parse_double(optarg, &minutes) != 0 || !(minutes > 0 && minutes <= 1440))
-				return usage_error(cmd, "--minutes: expected a duration in (0, 1440], got '%s'", optarg);
+			if (cli_parse_double(optarg, &minutes) != 0 || !(minutes > 0 && minutes <= 1440))
+				return cli_usage(cmd, "--minutes: expected a duration in (0, 1440], got '%s'", optarg);
 			break;
 		case 'w':
-			if (parse_double(optarg, &work) != 0 || !(work >= 0.01 && work <= 3600))
-				return usage_error(cmd, "--work: expected seconds in [0.01, 3600], got '%s'", optarg);
+			if (cli_parse_double(optarg, &work) != 0 || !(work >= 0.01 && work <= 3600))
+				return cli_usage(cmd, "--work: expected seconds in [0.01, 3600], got '%s'", optarg);
 			break;
 		case 'r':
-			if (parse_double(optarg, &rest) != 0 || !(rest >= 0 && rest <= 3600))
-				return usage_error(cmd, "--rest: expected seconds in [0, 3600], got '%s'", optarg);
+			if (cli_parse_double(optarg, &rest) != 0 || !(rest >= 0 && rest <= 3600))
+				return cli_usage(cmd, "--rest: expected seconds in [0, 3600], got '%s'", optarg);
 			break;
 		case 'h':
 			printf("usage: htat-sim fatigue-protocol --group extensor|flexor [--minutes 15]\n"
@@ -138,15 +90,15 @@ int htat_cmd_fatigue_protocol(int argc, char **argv)
 			       "cycles = the peak activation a = M_A a_t of each contraction.\n");
 			return 0;
 		case ':':
-			return usage_error(cmd, "%s: expected a value", argv[optind - 1]);
+			return cli_usage(cmd, "%s: expected a value", argv[optind - 1]);
 		default:
-			return usage_error(cmd, "unknown option '%s'", argv[optind - 1]);
+			return cli_usage(cmd, "unknown option '%s'", argv[optind - 1]);
 		}
 	}
 	if (optind != argc)
-		return usage_error(cmd, "unexpected argument '%s'", argv[optind]);
+		return cli_usage(cmd, "unexpected argument '%s'", argv[optind]);
 	if (!have_group)
-		return usage_error(cmd, "--group is required (extensor or flexor)");
+		return cli_usage(cmd, "--group is required (extensor or flexor)");
 
 	struct sim_fatigue_params p;
 	sim_fatigue_params_default(g, &p);
@@ -154,7 +106,7 @@ int htat_cmd_fatigue_protocol(int argc, char **argv)
 	double *peaks = NULL, ma, mf;
 	int n = 0;
 	if (sim_fatigue_protocol(&p, work, rest, 60 * minutes, &peaks, &n, &ma, &mf, err) != 0)
-		return fail(cmd, err);
+		return cli_fail(cmd, err);
 	json_t *cy = json_array();
 	for (int i = 0; cy != NULL && i < n; i++)
 		json_array_append_new(cy, json_real(peaks[i]));
@@ -163,7 +115,7 @@ int htat_cmd_fatigue_protocol(int argc, char **argv)
 			      group_name(g), "F", p.F, "R", p.R, "r", p.r, "LD", p.LD, "rest_at", p.rest_at, "minutes",
 			      minutes, "work_s", work, "rest_s", rest, "final_strength_fraction", ma, "final_state", "M_A",
 			      ma, "M_F", mf, "M_R", fmax(0.0, 1 - ma - mf), "ncycles", n, "cycles", cy);
-	return print_json(j);
+	return cli_print_json(j);
 }
 
 /* ---- calibrate-fatigue ----------------------------------------------------- */
@@ -195,7 +147,7 @@ int htat_cmd_calibrate_fatigue(int argc, char **argv)
 			break;
 		case 'g':
 			if (parse_group(optarg, &g) != 0)
-				return usage_error(cmd, "--group: expected extensor or flexor, got '%s'", optarg);
+				return cli_usage(cmd, "--group: expected extensor or flexor, got '%s'", optarg);
 			have_group = 1;
 			break;
 		case 's': {
@@ -203,17 +155,17 @@ int htat_cmd_calibrate_fatigue(int argc, char **argv)
 			errno = 0;
 			unsigned long long v = strtoull(optarg, &end, 10);
 			if (*optarg == '\0' || *optarg == '-' || *end != '\0' || errno != 0 || v > 4294967295ULL)
-				return usage_error(cmd, "--seed: expected an integer in [0, 4294967295], got '%s'", optarg);
+				return cli_usage(cmd, "--seed: expected an integer in [0, 4294967295], got '%s'", optarg);
 			seed = (unsigned long)v;
 			break;
 		}
 		case 'w':
-			if (parse_double(optarg, &work) != 0 || !(work >= 0.01 && work <= 3600))
-				return usage_error(cmd, "--work: expected seconds in [0.01, 3600], got '%s'", optarg);
+			if (cli_parse_double(optarg, &work) != 0 || !(work >= 0.01 && work <= 3600))
+				return cli_usage(cmd, "--work: expected seconds in [0.01, 3600], got '%s'", optarg);
 			break;
 		case 'r':
-			if (parse_double(optarg, &rest) != 0 || !(rest >= 0 && rest <= 3600))
-				return usage_error(cmd, "--rest: expected seconds in [0, 3600], got '%s'", optarg);
+			if (cli_parse_double(optarg, &rest) != 0 || !(rest >= 0 && rest <= 3600))
+				return cli_usage(cmd, "--rest: expected seconds in [0, 3600], got '%s'", optarg);
 			break;
 		case 'h':
 			printf("usage: htat-sim calibrate-fatigue --data FILE.csv [--group extensor|flexor]\n"
@@ -233,24 +185,24 @@ int htat_cmd_calibrate_fatigue(int argc, char **argv)
 			       "much less (their split rests on the small recovery during contractions).\n");
 			return 0;
 		case ':':
-			return usage_error(cmd, "%s: expected a value", argv[optind - 1]);
+			return cli_usage(cmd, "%s: expected a value", argv[optind - 1]);
 		default:
-			return usage_error(cmd, "unknown option '%s'", argv[optind - 1]);
+			return cli_usage(cmd, "unknown option '%s'", argv[optind - 1]);
 		}
 	}
 	if (optind != argc)
-		return usage_error(cmd, "unexpected argument '%s'", argv[optind]);
+		return cli_usage(cmd, "unexpected argument '%s'", argv[optind]);
 	if (data == NULL)
-		return usage_error(cmd, "--data is required");
+		return cli_usage(cmd, "--data is required");
 
 	char err[SIM_ERR_LEN];
 	double *t = NULL, *y = NULL;
 	int n = 0;
 	int rc = sim_fatigue_csv_load(data, &t, &y, &n, err);
 	if (rc == SIM_EPARSE || rc == SIM_EINVAL)
-		return usage_error(cmd, "--data: %s", err);
+		return cli_usage(cmd, "--data: %s", err);
 	if (rc != 0)
-		return fail(cmd, err);
+		return cli_fail(cmd, err);
 	struct sim_fatigue_params p;
 	sim_fatigue_params_default(have_group ? g : SIM_GROUP_EXTENSOR, &p);
 	if (!have_group) {
@@ -264,13 +216,13 @@ int htat_cmd_calibrate_fatigue(int argc, char **argv)
 	free(t);
 	free(y);
 	if (rc == SIM_EINVAL)
-		return usage_error(cmd, "--data: %s: %s", data, err);
+		return cli_usage(cmd, "--data: %s: %s", data, err);
 	if (rc != 0)
-		return fail(cmd, err);
+		return cli_fail(cmd, err);
 	json_t *j = json_pack("{s:s, s:o, s:I, s:f, s:f, s:{s:f, s:f, s:f}, s:f, s:f, s:f, s:f, s:f, s:f, s:i, s:i}",
 			      "data", data, "group", have_group ? json_string(group_name(g)) : json_null(), "seed",
 			      (json_int_t)seed, "work_s", work, "rest_s", rest, "start", "F", start.F, "R", start.R,
 			      "r", start.r, "F", p.F, "R", p.R, "r", p.r, "rR", p.r * p.R, "sse", sse,
 			      "rmse_percent_mvc", sqrt(sse / nused), "samples", n, "samples_used", nused);
-	return print_json(j);
+	return cli_print_json(j);
 }

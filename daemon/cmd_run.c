@@ -24,17 +24,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#ifndef HTAT_MODELS_DIR
-#define HTAT_MODELS_DIR "/usr/share/htat/models"
-#endif
-
 #define SETUP_MAX (1 << 20)
 
-static const char *models_dir(void)
-{
-	const char *d = getenv("HTAT_MODELS");
-	return d && *d ? d : HTAT_MODELS_DIR;
-}
 
 /* One line of JSON on stderr naming the field; exit status 2. */
 static int invalid(const char *field, const char *detail)
@@ -45,20 +36,6 @@ static int invalid(const char *field, const char *detail)
 	free(t);
 	json_decref(j);
 	return 2;
-}
-
-static int usage(const char *fmt, const char *arg)
-{
-	fprintf(stderr, "htat-sim run: ");
-	fprintf(stderr, fmt, arg);
-	fprintf(stderr, " (see 'htat-sim run --help')\n");
-	return 2;
-}
-
-static int fail(const char *msg)
-{
-	fprintf(stderr, "htat-sim run: %s\n", msg);
-	return 1;
 }
 
 /* Read a whole file (or stdin for "-") of at most max bytes; free(). */
@@ -95,16 +72,6 @@ static char *slurp(const char *path, size_t max, size_t *len)
 	return b;
 }
 
-static int parse_num(const char *s, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (end == s || *end || errno || !isfinite(v))
-		return -1;
-	*out = v;
-	return 0;
-}
 
 static int parse_vec(const char *s, json_t **out, int n1, int n2)
 {
@@ -116,7 +83,7 @@ static int parse_vec(const char *s, json_t **out, int n1, int n2)
 	char *save = NULL;
 	for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
 		double v;
-		if (parse_num(t, &v) != 0) {
+		if (cli_parse_double(t, &v) != 0) {
 			json_decref(a);
 			return -1;
 		}
@@ -152,20 +119,9 @@ static int on_progress(double f, void *ud)
 /* Write text to dir/name atomically. */
 static int write_file(const char *dir, const char *name, const char *text, size_t len)
 {
-	char tmp[4096], dst[4096];
-	snprintf(tmp, sizeof tmp, "%s/.%s.tmp", dir, name);
+	char dst[4096];
 	snprintf(dst, sizeof dst, "%s/%s", dir, name);
-	FILE *f = fopen(tmp, "wb");
-	if (f == NULL)
-		return -1;
-	int ok = fwrite(text, 1, len, f) == len;
-	ok &= fflush(f) == 0 && fsync(fileno(f)) == 0;
-	ok &= fclose(f) == 0;
-	if (!ok || rename(tmp, dst) != 0) {
-		unlink(tmp);
-		return -1;
-	}
-	return 0;
+	return sim_write_atomic(dst, text, len, NULL);
 }
 
 /* series.csv: a row per frame, units in the column names. */
@@ -262,8 +218,8 @@ int htat_cmd_run(int argc, char **argv)
 			out = optarg;
 			break;
 		case 'p':
-			if (parse_num(optarg, &v) != 0 || v < 0 || v != floor(v) || v > 1 << 20)
-				return usage("--progress-fd: expected a file descriptor number, got '%s'", optarg);
+			if (cli_parse_double(optarg, &v) != 0 || v < 0 || v != floor(v) || v > 1 << 20)
+				return cli_usage("run", "--progress-fd: expected a file descriptor number, got '%s'", optarg);
 			pfd = (int)v;
 			break;
 		case 'M':
@@ -283,26 +239,26 @@ int htat_cmd_run(int argc, char **argv)
 			json_object_set_new(fh, "preset", json_string(optarg)), flags = 1;
 			break;
 		case 'W':
-			if (parse_num(optarg, &v) != 0)
-				return usage("--hbe-mass: expected kg, got '%s'", optarg);
+			if (cli_parse_double(optarg, &v) != 0)
+				return cli_usage("run", "--hbe-mass: expected kg, got '%s'", optarg);
 			fh = fh ? fh : json_object();
 			json_object_set_new(fh, "mass_kg", json_real(v)), flags = 1;
 			break;
 		case 'C':
 			if (parse_vec(optarg, &a, 3, 3) != 0)
-				return usage("--hbe-com: expected X,Y,Z in metres, got '%s'", optarg);
+				return cli_usage("run", "--hbe-com: expected X,Y,Z in metres, got '%s'", optarg);
 			fh = fh ? fh : json_object();
 			json_object_set_new(fh, "com_m", a), flags = 1;
 			break;
 		case 'I':
 			if (parse_vec(optarg, &a, 3, 6) != 0)
-				return usage("--hbe-inertia: expected IXX,IYY,IZZ[,IXY,IXZ,IYZ], got '%s'", optarg);
+				return cli_usage("run", "--hbe-inertia: expected IXX,IYY,IZZ[,IXY,IXZ,IYZ], got '%s'", optarg);
 			fh = fh ? fh : json_object();
 			json_object_set_new(fh, "inertia_kgm2", a), flags = 1;
 			break;
 		case 'P':
-			if (parse_num(optarg, &v) != 0)
-				return usage("--strength: expected a percentile from 5 to 95, got '%s'", optarg);
+			if (cli_parse_double(optarg, &v) != 0)
+				return cli_usage("run", "--strength: expected a percentile from 5 to 95, got '%s'", optarg);
 			json_object_set_new(fs, "strength_percentile", json_real(v)), flags = 1;
 			break;
 		case 'F':
@@ -315,25 +271,25 @@ int htat_cmd_run(int argc, char **argv)
 			fputs(help, stdout);
 			return 0;
 		default:
-			return usage("unknown option or missing value '%s'", argv[optind - 1]);
+			return cli_usage("run", "unknown option or missing value '%s'", argv[optind - 1]);
 		}
 	}
 	if (fh)
 		json_object_set_new(fs, "hbe", fh);
 	if (optind != argc)
-		return usage("unexpected argument '%s'", argv[optind]);
+		return cli_usage("run", "unexpected argument '%s'", argv[optind]);
 	if (out == NULL)
-		return usage("%s", "--out DIR is required");
+		return cli_usage("run", "%s", "--out DIR is required");
 	if ((setup_path != NULL) == (flags != 0))
-		return usage("%s", "give the setup either as --setup FILE or as flags (--sex, --activity, ...)");
+		return cli_usage("run", "%s", "give the setup either as --setup FILE or as flags (--sex, --activity, ...)");
 
 	char err[SIM_ERR_LEN], field[SIM_NAME_LEN], path[4096];
-	const char *md = models_dir();
+	const char *md = cli_models_dir();
 	struct sim_hbe_preset *presets = NULL;
 	int npresets = 0;
 	snprintf(path, sizeof path, "%s/hbe.json", md);
 	if (sim_hbe_presets_load(path, &presets, &npresets, err) != 0)
-		return fail(err);
+		return cli_fail("run", err);
 
 	size_t len = 0;
 	char *text = NULL;

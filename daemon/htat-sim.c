@@ -20,82 +20,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#ifndef HTAT_MODELS_DIR
-#define HTAT_MODELS_DIR "/usr/share/htat/models"
-#endif
 
-#define EXIT_USAGE 2
 
-static const char *prog = "htat-sim";
-
-/* Print "htat-sim CMD: message" and return the usage exit code. */
-static int usage_error(const char *cmd, const char *fmt, ...)
-#if defined(__GNUC__)
-	__attribute__((format(printf, 2, 3)))
-#endif
-	;
-static int usage_error(const char *cmd, const char *fmt, ...)
-{
-	va_list ap;
-	fprintf(stderr, "%s %s: ", prog, cmd);
-	va_start(ap, fmt);
-	vfprintf(stderr, fmt, ap);
-	va_end(ap);
-	fprintf(stderr, " (see '%s %s --help')\n", prog, cmd);
-	return EXIT_USAGE;
-}
-
-static int fail(const char *cmd, const char *msg)
-{
-	fprintf(stderr, "%s %s: %s\n", prog, cmd, msg);
-	return EXIT_FAILURE;
-}
-
-/* Parse a whole string as a finite double. */
-static int parse_double(const char *s, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (end == s || *end != '\0' || errno != 0 || !isfinite(v))
-		return -1;
-	*out = v;
-	return 0;
-}
-
-/* Parse "a,b,c" into exactly n doubles. */
-static int parse_list(const char *s, double *out, int n)
-{
-	char buf[256];
-	if (strlen(s) >= sizeof buf)
-		return -1;
-	strcpy(buf, s);
-	int i = 0;
-	for (char *save = NULL, *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
-		if (i >= n || parse_double(t, &out[i]) != 0)
-			return -1;
-		i++;
-	}
-	return i == n ? 0 : -1;
-}
-
-static const char *models_dir(void)
-{
-	const char *d = getenv("HTAT_MODELS");
-	return d && *d ? d : HTAT_MODELS_DIR;
-}
 
 static void model_path(char *buf, size_t len, const char *file)
 {
-	snprintf(buf, len, "%s/%s", models_dir(), file);
-}
-
-static int print_json(json_t *j)
-{
-	int rc = json_dumpf(j, stdout, JSON_INDENT(2) | JSON_REAL_PRECISION(12));
-	fputc('\n', stdout);
-	json_decref(j);
-	return rc == 0 ? 0 : EXIT_FAILURE;
+	snprintf(buf, len, "%s/%s", cli_models_dir(), file);
 }
 
 /* ---- the subject's model ------------------------------------------------ */
@@ -169,13 +99,13 @@ static int cmd_import_osim(int argc, char **argv)
 			/* BODY[,BODY...]=FACTOR */
 			char *eq = strrchr(optarg, '=');
 			double f;
-			if (eq == NULL || parse_double(eq + 1, &f) != 0 || !(f > 0))
-				return usage_error("import-osim", "--unscale: expected BODY[,BODY...]=FACTOR > 0, got '%s'",
+			if (eq == NULL || cli_parse_double(eq + 1, &f) != 0 || !(f > 0))
+				return cli_usage("import-osim", "--unscale: expected BODY[,BODY...]=FACTOR > 0, got '%s'",
 						   optarg);
 			*eq = '\0';
 			for (char *save = NULL, *t = strtok_r(optarg, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
 				if (o.nunscale >= SIM_OSIM_MAX_UNSCALE || strlen(t) >= SIM_NAME_LEN)
-					return usage_error("import-osim", "--unscale: too many bodies or name too long");
+					return cli_usage("import-osim", "--unscale: too many bodies or name too long");
 				strcpy(o.unscale[o.nunscale].body, t);
 				o.unscale[o.nunscale].factor = f;
 				o.nunscale++;
@@ -183,19 +113,19 @@ static int cmd_import_osim(int argc, char **argv)
 			break;
 		}
 		case 'g':
-			if (parse_double(optarg, &o.vertebra_gyration_m) != 0 || !(o.vertebra_gyration_m > 0))
-				return usage_error("import-osim", "--vertebra-gyration: expected metres > 0, got '%s'", optarg);
+			if (cli_parse_double(optarg, &o.vertebra_gyration_m) != 0 || !(o.vertebra_gyration_m > 0))
+				return cli_usage("import-osim", "--vertebra-gyration: expected metres > 0, got '%s'", optarg);
 			break;
 		case 's':
-			if (parse_double(optarg, &o.stature_m) != 0 || !(o.stature_m > 0.5 && o.stature_m < 2.5))
-				return usage_error("import-osim", "--stature: expected metres in (0.5, 2.5), got '%s'", optarg);
+			if (cli_parse_double(optarg, &o.stature_m) != 0 || !(o.stature_m > 0.5 && o.stature_m < 2.5))
+				return cli_usage("import-osim", "--stature: expected metres in (0.5, 2.5), got '%s'", optarg);
 			break;
 		case 'm':
-			if (parse_double(optarg, &o.body_mass_kg) != 0 || !(o.body_mass_kg > 0))
-				return usage_error("import-osim", "--body-mass: expected kg > 0, got '%s'", optarg);
+			if (cli_parse_double(optarg, &o.body_mass_kg) != 0 || !(o.body_mass_kg > 0))
+				return cli_usage("import-osim", "--body-mass: expected kg > 0, got '%s'", optarg);
 			break;
 		case 'h':
-			printf("usage: %s import-osim FILE.osim [-o OUT.json] [--name NAME]\n"
+			fputs("usage: htat-sim import-osim FILE.osim [-o OUT.json] [--name NAME]\n"
 			       "         [--unscale BODY[,BODY...]=FACTOR]... [--vertebra-gyration M]\n"
 			       "         [--stature M] [--body-mass KG]\n"
 			       "Read an OpenSim 4 neck model (the subset the HYOID model uses) and write\n"
@@ -203,29 +133,29 @@ static int cmd_import_osim(int argc, char **argv)
 			       "of the named bodies ('cerv*' globs a prefix) by FACTOR; invalid vertebral\n"
 			       "inertias are replaced by m*k^2 with k = --vertebra-gyration; --stature and\n"
 			       "--body-mass record the person the geometry represents (default body mass:\n"
-			       "the model's total mass).\n",
-			       prog);
+			      "the model's total mass).\n",
+			      stdout);
 			return 0;
 		default:
-			return usage_error("import-osim", "unknown option '%s'", argv[optind - 1]);
+			return cli_usage("import-osim", "unknown option '%s'", argv[optind - 1]);
 		}
 	}
 	if (optind != argc - 1)
-		return usage_error("import-osim", "expected one FILE.osim");
+		return cli_usage("import-osim", "expected one FILE.osim");
 	if (!(o.stature_m > 0))
-		return usage_error("import-osim", "--stature is required");
+		return cli_usage("import-osim", "--stature is required");
 	char err[SIM_ERR_LEN];
 	struct sim_model *m = sim_osim_import(argv[optind], &o, err);
 	if (m == NULL)
-		return fail("import-osim", err);
+		return cli_fail("import-osim", err);
 	int rc = 0;
 	if (out) {
 		if (sim_model_save(m, out, err) != 0)
-			rc = fail("import-osim", err);
+			rc = cli_fail("import-osim", err);
 	} else {
 		char *s = sim_model_to_json(m);
 		if (s == NULL)
-			rc = fail("import-osim", "out of memory");
+			rc = cli_fail("import-osim", "out of memory");
 		else
 			fputs(s, stdout), fputc('\n', stdout);
 		free(s);
@@ -250,26 +180,26 @@ struct common_opts {
 };
 
 /* Handle one of the common options; returns 1 if consumed, 0 if not ours,
- * or EXIT_USAGE + 100 on a bad value (after printing). */
+ * or CLI_EXIT_USAGE + 100 on a bad value (after printing). */
 static int common_opt(const char *cmd, int c, struct common_opts *o)
 {
 	switch (c) {
 	case 'S':
 		if (sim_sex_parse(optarg, &o->sex) != 0) {
-			usage_error(cmd, "--sex: expected female or male, got '%s'", optarg);
+			cli_usage(cmd, "--sex: expected female or male, got '%s'", optarg);
 			return 102;
 		}
 		o->have_sex = 1;
 		return 1;
 	case 'P':
-		if (parse_double(optarg, &o->percentile) != 0 || o->percentile < 5 || o->percentile > 95) {
-			usage_error(cmd, "--percentile: expected a number from 5 to 95, got '%s'", optarg);
+		if (cli_parse_double(optarg, &o->percentile) != 0 || o->percentile < 5 || o->percentile > 95) {
+			cli_usage(cmd, "--percentile: expected a number from 5 to 95, got '%s'", optarg);
 			return 102;
 		}
 		return 1;
 	case 'F':
 		if (sim_fatigue_parse(optarg, &o->fatigue) != 0) {
-			usage_error(cmd, "--fatigue: expected none, mild, moderate or severe, got '%s'", optarg);
+			cli_usage(cmd, "--fatigue: expected none, mild, moderate or severe, got '%s'", optarg);
 			return 102;
 		}
 		return 1;
@@ -280,27 +210,27 @@ static int common_opt(const char *cmd, int c, struct common_opts *o)
 		o->preset = optarg;
 		return 1;
 	case 'W':
-		if (parse_double(optarg, &o->hbe.mass_kg) != 0) {
-			usage_error(cmd, "--hbe-mass: expected kg, got '%s'", optarg);
+		if (cli_parse_double(optarg, &o->hbe.mass_kg) != 0) {
+			cli_usage(cmd, "--hbe-mass: expected kg, got '%s'", optarg);
 			return 102;
 		}
 		o->have_hbe_mass = 1;
 		return 1;
 	case 'C':
-		if (parse_list(optarg, o->hbe.com_m, 3) != 0) {
-			usage_error(cmd, "--hbe-com: expected X,Y,Z in metres, got '%s'", optarg);
+		if (cli_parse_list(optarg, o->hbe.com_m, 3) != 0) {
+			cli_usage(cmd, "--hbe-com: expected X,Y,Z in metres, got '%s'", optarg);
 			return 102;
 		}
 		return 1;
 	case 'I': {
 		double v[6] = {0};
-		if (parse_list(optarg, v, 6) == 0) {
+		if (cli_parse_list(optarg, v, 6) == 0) {
 			memcpy(o->hbe.inertia_kgm2, v, sizeof v);
-		} else if (parse_list(optarg, v, 3) == 0) {
+		} else if (cli_parse_list(optarg, v, 3) == 0) {
 			memcpy(o->hbe.inertia_kgm2, v, 3 * sizeof *v);
 			o->hbe.inertia_kgm2[3] = o->hbe.inertia_kgm2[4] = o->hbe.inertia_kgm2[5] = 0;
 		} else {
-			usage_error(cmd, "--hbe-inertia: expected IXX,IYY,IZZ[,IXY,IXZ,IYZ] in kg m^2, got '%s'", optarg);
+			cli_usage(cmd, "--hbe-inertia: expected IXX,IYY,IZZ[,IXY,IXZ,IYZ] in kg m^2, got '%s'", optarg);
 			return 102;
 		}
 		o->have_inertia = 1;
@@ -339,15 +269,15 @@ static int parse_common(const char *cmd, int argc, char **argv, struct common_op
 			return 0;
 		}
 		if (c == '?' || c == ':')
-			return usage_error(cmd, "unknown option or missing value '%s'", argv[optind - 1]);
+			return cli_usage(cmd, "unknown option or missing value '%s'", argv[optind - 1]);
 		int r = common_opt(cmd, c, o);
 		if (r == 102)
-			return EXIT_USAGE;
+			return CLI_EXIT_USAGE;
 		if (r == 0)
-			return usage_error(cmd, "option '%s' is not for this command", argv[optind - 1]);
+			return cli_usage(cmd, "option '%s' is not for this command", argv[optind - 1]);
 	}
 	if (optind != argc)
-		return usage_error(cmd, "unexpected argument '%s'", argv[optind]);
+		return cli_usage(cmd, "unexpected argument '%s'", argv[optind]);
 	return -1;
 }
 
@@ -358,17 +288,17 @@ static int resolve_hbe(const char *cmd, struct common_opts *o, struct sim_hbe *h
 	memset(h, 0, sizeof *h);
 	snprintf(label, llen, "none");
 	if (o->preset && o->have_hbe_mass)
-		return usage_error(cmd, "--hbe and --hbe-mass: give a preset or custom mass properties, not both");
+		return cli_usage(cmd, "--hbe and --hbe-mass: give a preset or custom mass properties, not both");
 	if (o->preset) {
 		struct sim_hbe_preset *ps = NULL;
 		int n = 0;
 		model_path(p, sizeof p, "hbe.json");
 		if (sim_hbe_presets_load(p, &ps, &n, err) != 0)
-			return fail(cmd, err);
+			return cli_fail(cmd, err);
 		const struct sim_hbe_preset *f = sim_hbe_preset_find(ps, n, o->preset);
 		if (f == NULL) {
 			free(ps);
-			return usage_error(cmd, "--hbe: unknown preset '%s'", o->preset);
+			return cli_usage(cmd, "--hbe: unknown preset '%s'", o->preset);
 		}
 		*h = f->hbe;
 		snprintf(label, llen, "%s", f->id);
@@ -380,10 +310,10 @@ static int resolve_hbe(const char *cmd, struct common_opts *o, struct sim_hbe *h
 		if (!o->have_inertia)
 			sim_hbe_default_inertia(h->mass_kg, h->inertia_kgm2);
 		if (sim_hbe_validate(h, err) != 0)
-			return usage_error(cmd, "%s", err);
+			return cli_usage(cmd, "%s", err);
 		snprintf(label, llen, "custom");
 	} else if (o->have_inertia) {
-		return usage_error(cmd, "--hbe-inertia needs --hbe-mass");
+		return cli_usage(cmd, "--hbe-inertia needs --hbe-mass");
 	}
 	return -1;
 }
@@ -410,7 +340,7 @@ static int cmd_model(int argc, char **argv)
 	if (rc >= 0)
 		return rc;
 	if (!o.have_sex)
-		return usage_error("model", "--sex is required");
+		return cli_usage("model", "--sex is required");
 	struct sim_hbe h;
 	char label[SIM_NAME_LEN], err[SIM_ERR_LEN];
 	if ((rc = resolve_hbe("model", &o, &h, label, sizeof label)) >= 0)
@@ -418,21 +348,21 @@ static int cmd_model(int argc, char **argv)
 	struct subject_ctx s;
 	if (subject_ctx_init(&s, o.sex, o.model, err) != 0) {
 		subject_ctx_close(&s);
-		return fail("model", err);
+		return cli_fail("model", err);
 	}
 	struct sim_model *m = s.model;
 	sim_model_scale_strength(m, s.subj.extensor_scale, s.subj.flexor_scale);
 	struct sim_mbs *b = sim_mbs_new(m, h.mass_kg > 0 ? &h : NULL, err);
 	if (b == NULL) {
 		subject_ctx_close(&s);
-		return fail("model", err);
+		return cli_fail("model", err);
 	}
 	int nj = sim_mbs_njoints(b), nm = m->nmuscles;
 	double *R = calloc((size_t)(3 * nj * nm), sizeof *R);
 	if (R == NULL) {
 		sim_mbs_free(b);
 		subject_ctx_close(&s);
-		return fail("model", "out of memory");
+		return cli_fail("model", "out of memory");
 	}
 	sim_mbs_joint_moment_arms(b, R);
 	int pa = 0; /* the base joint's rotation about z: flexion is its negative */
@@ -480,7 +410,7 @@ static int cmd_model(int argc, char **argv)
 	free(R);
 	sim_mbs_free(b);
 	subject_ctx_close(&s);
-	return print_json(root);
+	return cli_print_json(root);
 }
 
 /* ---- strength ------------------------------------------------------------ */
@@ -507,21 +437,21 @@ static int cmd_strength(int argc, char **argv)
 	if (rc >= 0)
 		return rc;
 	if (!o.have_sex)
-		return usage_error("strength", "--sex is required");
+		return cli_usage("strength", "--sex is required");
 	if (o.preset || o.have_hbe_mass || o.have_inertia)
-		return usage_error("strength", "--hbe options do not apply: strength is the subject's own");
+		return cli_usage("strength", "--hbe options do not apply: strength is the subject's own");
 	char err[SIM_ERR_LEN], p[1024];
 	struct subject_ctx s;
 	if (subject_ctx_init(&s, o.sex, o.model, err) != 0) {
 		subject_ctx_close(&s);
-		return fail("strength", err);
+		return cli_fail("strength", err);
 	}
 	struct sim_strength_ctx *c = sim_strength_new(s.model, err);
 	struct sim_strength fresh, st;
 	struct sim_fatigue_table ft;
 	rc = 0;
 	if (c == NULL || fit_percentile(c, o.sex, o.percentile, &fresh, err) != 0) {
-		rc = fail("strength", err);
+		rc = cli_fail("strength", err);
 		goto out;
 	}
 	st = fresh;
@@ -532,13 +462,13 @@ static int cmd_strength(int argc, char **argv)
 		model_path(p, sizeof p, "fatigue_levels.json");
 		if (o.percentile == 50 ? sim_fatigue_table_load(p, o.sex, &ft, err) != 0
 				       : sim_fatigue_table_derive(c, fresh.extensor_scale, fresh.flexor_scale, &ft, err) != 0) {
-			rc = fail("strength", err);
+			rc = cli_fail("strength", err);
 			goto out;
 		}
 		fe = ft.extensor.f[o.fatigue];
 		ff = ft.flexor.f[o.fatigue];
 		if (sim_strength_eval(c, fresh.extensor_scale, fresh.flexor_scale, 1 - fe, 1 - ff, &st, err) != 0) {
-			rc = fail("strength", err);
+			rc = cli_fail("strength", err);
 			goto out;
 		}
 	}
@@ -550,7 +480,7 @@ static int cmd_strength(int argc, char **argv)
 		"target_flexion_Nm", sim_strength_target(o.sex, SIM_FLEXION, o.percentile), "fresh_extension_Nm",
 		fresh.extension_Nm, "fresh_flexion_Nm", fresh.flexion_Nm, "extensor_initial_MF", fe,
 		"flexor_initial_MF", ff);
-	rc = print_json(root);
+	rc = cli_print_json(root);
 out:
 	sim_strength_free(c);
 	subject_ctx_close(&s);
@@ -589,7 +519,7 @@ static int cmd_derive_subjects(int argc, char **argv)
 		model_path(p, sizeof p, "hyoid.json");
 	struct sim_model *base = sim_model_load(o.model ? o.model : p, err);
 	if (base == NULL)
-		return fail("derive-subjects", err);
+		return cli_fail("derive-subjects", err);
 	json_t *arr = json_array();
 	for (size_t i = 0; i < sizeof ansur / sizeof ansur[0]; i++) {
 		struct sim_model *m = sim_subject_scale(base, ansur[i].stature_m, ansur[i].mass_kg, err);
@@ -601,7 +531,7 @@ static int cmd_derive_subjects(int argc, char **argv)
 			sim_model_free(m);
 			sim_model_free(base);
 			json_decref(arr);
-			return fail("derive-subjects", err);
+			return cli_fail("derive-subjects", err);
 		}
 		json_array_append_new(
 			arr, json_pack("{s:s, s:s, s:f, s:f, s:f, s:f, s:f, s:f, s:s}", "id", ansur[i].id, "sex",
@@ -624,12 +554,12 @@ static int cmd_derive_subjects(int argc, char **argv)
 	if (o.output) {
 		if (json_dump_file(root, o.output, JSON_INDENT(2) | JSON_REAL_PRECISION(12)) != 0) {
 			json_decref(root);
-			return fail("derive-subjects", "cannot write the output file");
+			return cli_fail("derive-subjects", "cannot write the output file");
 		}
 		json_decref(root);
 		return 0;
 	}
-	return print_json(root);
+	return cli_print_json(root);
 }
 
 static json_t *group_json(const struct sim_fatigue_group_fit *g)
@@ -669,7 +599,7 @@ static int cmd_fatigue_table(int argc, char **argv)
 		if (subject_ctx_init(&s, (enum sim_sex)sx, o.model, err) != 0) {
 			subject_ctx_close(&s);
 			json_decref(root);
-			return fail("fatigue-table", err);
+			return cli_fail("fatigue-table", err);
 		}
 		struct sim_strength_ctx *c = sim_strength_new(s.model, err);
 		struct sim_fatigue_table t;
@@ -677,7 +607,7 @@ static int cmd_fatigue_table(int argc, char **argv)
 			sim_strength_free(c);
 			subject_ctx_close(&s);
 			json_decref(root);
-			return fail("fatigue-table", err);
+			return cli_fail("fatigue-table", err);
 		}
 		json_object_set_new(root, sim_sex_name((enum sim_sex)sx),
 				    json_pack("{s:o, s:o}", "extensor", group_json(&t.extensor), "flexor",
@@ -688,12 +618,12 @@ static int cmd_fatigue_table(int argc, char **argv)
 	if (o.output) {
 		if (json_dump_file(root, o.output, JSON_INDENT(2) | JSON_REAL_PRECISION(12)) != 0) {
 			json_decref(root);
-			return fail("fatigue-table", "cannot write the output file");
+			return cli_fail("fatigue-table", "cannot write the output file");
 		}
 		json_decref(root);
 		return 0;
 	}
-	return print_json(root);
+	return cli_print_json(root);
 }
 
 /* ---- main ---------------------------------------------------------------- */
@@ -717,9 +647,9 @@ static const struct {
 static void main_help(FILE *f)
 {
 	fprintf(f,
-		"usage: %s COMMAND [OPTIONS]   (%s COMMAND --help for each)\n"
-		"HTAT's simulation tool. Models are read from $HTAT_MODELS (default %s).\n\n",
-		prog, prog, HTAT_MODELS_DIR);
+		"usage: htat-sim COMMAND [OPTIONS]   (htat-sim COMMAND --help for each)\n"
+		"HTAT's simulation tool. Models are read from $HTAT_MODELS (now %s).\n\n",
+		cli_models_dir());
 	for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
 		fprintf(f, "  %-16s %s\n", commands[i].name, commands[i].what);
 }
@@ -727,8 +657,8 @@ static void main_help(FILE *f)
 int main(int argc, char **argv)
 {
 	if (argc < 2) {
-		fprintf(stderr, "%s: expected a command (see '%s --help' for usage)\n", prog, prog);
-		return EXIT_USAGE;
+		fprintf(stderr, "htat-sim: expected a command (see 'htat-sim --help' for usage)\n");
+		return CLI_EXIT_USAGE;
 	}
 	if (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "help") == 0) {
 		main_help(stdout);
@@ -737,6 +667,6 @@ int main(int argc, char **argv)
 	for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
 		if (strcmp(argv[1], commands[i].name) == 0)
 			return commands[i].fn(argc - 1, argv + 1);
-	fprintf(stderr, "%s: unknown command '%s' (see '%s --help')\n", prog, argv[1], prog);
-	return EXIT_USAGE;
+	fprintf(stderr, "htat-sim: unknown command '%s' (see 'htat-sim --help')\n", argv[1]);
+	return CLI_EXIT_USAGE;
 }

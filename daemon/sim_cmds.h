@@ -9,6 +9,28 @@
 #ifndef HTAT_SIM_CMDS_H
 #define HTAT_SIM_CMDS_H
 
+#include <jansson.h>
+
+#define CLI_EXIT_USAGE 2
+
+/* cli.c -- shared by the subcommands */
+/* "htat-sim CMD: message (see 'htat-sim CMD --help')" on stderr; returns 2. */
+int cli_usage(const char *cmd, const char *fmt, ...)
+#if defined(__GNUC__)
+	__attribute__((format(printf, 2, 3)))
+#endif
+	;
+/* "htat-sim CMD: msg" on stderr; returns 1. */
+int cli_fail(const char *cmd, const char *msg);
+/* A whole string as a finite double: 0, or -1. */
+int cli_parse_double(const char *s, double *out);
+/* "a,b,c" as exactly n finite doubles: 0, or -1. */
+int cli_parse_list(const char *s, double *out, int n);
+/* $HTAT_MODELS, or the compiled-in models directory. */
+const char *cli_models_dir(void);
+/* Print j indented on stdout and release it; the exit status. */
+int cli_print_json(json_t *j);
+
 /* cmd_run.c */
 int htat_cmd_run(int argc, char **argv);
 

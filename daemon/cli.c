@@ -1,0 +1,79 @@
+/*
+ * cli.c -- what every htat-sim subcommand shares: the one-line usage error
+ * (exit 2), the failure line (exit 1), strict number parsing, the models
+ * directory and JSON printing.  No subcommand logic lives here.
+ */
+#include "sim.h"
+#include "sim_cmds.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef HTAT_MODELS_DIR
+#define HTAT_MODELS_DIR "/usr/share/htat/models"
+#endif
+
+int cli_usage(const char *cmd, const char *fmt, ...)
+{
+	va_list ap;
+	fprintf(stderr, "htat-sim %s: ", cmd);
+	va_start(ap, fmt);
+	vfprintf(stderr, fmt, ap);
+	va_end(ap);
+	fprintf(stderr, " (see 'htat-sim %s --help')\n", cmd);
+	return CLI_EXIT_USAGE;
+}
+
+int cli_fail(const char *cmd, const char *msg)
+{
+	fprintf(stderr, "htat-sim %s: %s\n", cmd, msg);
+	return EXIT_FAILURE;
+}
+
+int cli_parse_double(const char *s, double *out)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(s, &end);
+	if (end == s || *end != '\0' || errno != 0 || !isfinite(v))
+		return -1;
+	*out = v;
+	return 0;
+}
+
+int cli_parse_list(const char *s, double *out, int n)
+{
+	char buf[256];
+	if (strlen(s) >= sizeof buf)
+		return -1;
+	strcpy(buf, s);
+	int i = 0;
+	for (char *save = NULL, *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+		if (i >= n || cli_parse_double(t, &out[i]) != 0)
+			return -1;
+		i++;
+	}
+	return i == n ? 0 : -1;
+}
+
+const char *cli_models_dir(void)
+{
+	const char *d = getenv("HTAT_MODELS");
+	return d && *d ? d : HTAT_MODELS_DIR;
+}
+
+int cli_print_json(json_t *j)
+{
+	if (j == NULL) {
+		fputs("htat-sim: out of memory building the JSON output\n", stderr);
+		return EXIT_FAILURE;
+	}
+	int rc = json_dumpf(j, stdout, JSON_INDENT(2) | JSON_REAL_PRECISION(12));
+	fputc('\n', stdout);
+	json_decref(j);
+	return rc == 0 ? 0 : EXIT_FAILURE;
+}
