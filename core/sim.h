@@ -641,7 +641,7 @@ struct sim_cmc_opts {
 	double kp, kv;       /* 100 s^-2, 20 s^-1 */
 	double reserve_opt;  /* N m: reserve cost (tau / reserve_opt)^2, 0.1 */
 	double min_control;  /* lower bound of muscle controls, 0.02 */
-	double rtol, atol;   /* CVODE tolerances */
+	double rtol, atol;   /* CVODE tolerances, 1e-4 and 1e-6 (rates: 100 atol) */
 	/* Called after every window with the fraction done; may be NULL. A
 	 * non-zero return stops the run (SIM_EINVAL "stopped"). */
 	int (*progress)(double fraction, void *ud);
