@@ -18,6 +18,7 @@
 #include <getopt.h>
 #include <jansson.h>
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -25,7 +26,6 @@
 #include <unistd.h>
 
 #define SETUP_MAX (1 << 20)
-
 
 /* One line of JSON on stderr naming the field; exit status 2. */
 static int invalid(const char *field, const char *detail)
@@ -71,7 +71,6 @@ static char *slurp(const char *path, size_t max, size_t *len)
 	}
 	return b;
 }
-
 
 static int parse_vec(const char *s, json_t **out, int n1, int n2)
 {
@@ -146,7 +145,8 @@ static int write_series(const char *dir, const struct sim_model *m, const struct
 	for (int j = 0; j < nj; j++)
 		for (int frame = 0; frame < 2; frame++)
 			for (int i = 0; i < 6; i++)
-				fprintf(f, ",%s_%s_%s_%s", jn[j], comp[i], frame ? "child" : "ground", i < 3 ? "N" : "Nm");
+				fprintf(f, ",%s_%s_%s_%s", jn[j], comp[i], frame ? "child" : "ground",
+				        i < 3 ? "N" : "Nm");
 	fputc('\n', f);
 	for (int r = 0; r < o->nframes; r++) {
 		fprintf(f, "%.6f", o->t[r]);
@@ -176,34 +176,41 @@ static int write_series(const char *dir, const struct sim_model *m, const struct
 }
 
 static const char help[] =
-	"usage: htat-sim run (--setup FILE.json | --setup - | --sex S --activity A [options]) --out DIR\n"
-	"       [--progress-fd N] [--model FILE.json] [--activity-file FILE.sto]\n"
-	"Run one simulation: computed muscle control of the neck model with fatigue.\n"
-	"The setup is DESIGN.md §5's object, e.g.\n"
-	"  {\"sex\": \"female\", \"activity\": \"walk\",\n"
-	"   \"hbe\": {\"mass_kg\": 2, \"com_m\": [0.04, 0.05, 0], \"inertia_kgm2\": [0.01, 0.012, 0.01]},\n"
-	"   \"strength_percentile\": 50, \"fatigue\": \"moderate\", \"label\": \"ACH + PVS-14\"}\n"
-	"or given by flags: --sex female|male --activity walk|run|prone\n"
-	"  [--hbe PRESET | --hbe-mass KG --hbe-com X,Y,Z [--hbe-inertia IXX,IYY,IZZ[,IXY,IXZ,IYZ]]]\n"
-	"  [--strength P (5..95)] [--fatigue none|mild|moderate|severe] [--label TEXT]\n"
-	"--model runs a model file as it is (no subject scaling, Fmax as in the file);\n"
-	"--activity-file runs the user's kinematics (OpenSim .sto/.mot, models/activities/README.md).\n"
-	"Writes DIR/summary.json, DIR/series.csv and DIR/timing.json. An invalid setup exits 2\n"
-	"with one line of JSON on stderr naming the field; nothing is written.\n";
+    "usage: htat-sim run (--setup FILE.json | --setup - | --sex S --activity A [options]) --out DIR\n"
+    "       [--progress-fd N] [--model FILE.json] [--activity-file FILE.sto]\n"
+    "Run one simulation: computed muscle control of the neck model with fatigue.\n"
+    "The setup is DESIGN.md §5's object, e.g.\n"
+    "  {\"sex\": \"female\", \"activity\": \"walk\",\n"
+    "   \"hbe\": {\"mass_kg\": 2, \"com_m\": [0.04, 0.05, 0], \"inertia_kgm2\": [0.01, 0.012, 0.01]},\n"
+    "   \"strength_percentile\": 50, \"fatigue\": \"moderate\", \"label\": \"ACH + PVS-14\"}\n"
+    "or given by flags: --sex female|male --activity walk|run|prone\n"
+    "  [--hbe PRESET | --hbe-mass KG --hbe-com X,Y,Z [--hbe-inertia IXX,IYY,IZZ[,IXY,IXZ,IYZ]]]\n"
+    "  [--strength P (5..95)] [--fatigue none|mild|moderate|severe] [--label TEXT]\n"
+    "--model runs a model file as it is (no subject scaling, Fmax as in the file);\n"
+    "--activity-file runs the user's kinematics (OpenSim .sto/.mot, models/activities/README.md).\n"
+    "Writes DIR/summary.json, DIR/series.csv and DIR/timing.json. An invalid setup exits 2\n"
+    "with one line of JSON on stderr naming the field; nothing is written.\n";
 
 int htat_cmd_run(int argc, char **argv)
 {
-	static const struct option opts[] = {
-		{"setup", required_argument, 0, 's'},       {"out", required_argument, 0, 'o'},
-		{"progress-fd", required_argument, 0, 'p'}, {"model", required_argument, 0, 'M'},
-		{"activity-file", required_argument, 0, 'A'}, {"sex", required_argument, 0, 'x'},
-		{"activity", required_argument, 0, 'a'},    {"hbe", required_argument, 0, 'H'},
-		{"hbe-mass", required_argument, 0, 'W'},    {"hbe-com", required_argument, 0, 'C'},
-		{"hbe-inertia", required_argument, 0, 'I'}, {"strength", required_argument, 0, 'P'},
-		{"fatigue", required_argument, 0, 'F'},     {"label", required_argument, 0, 'l'},
-		{"help", no_argument, 0, 'h'},              {0, 0, 0, 0}};
+	static const struct option opts[] = {{"setup", required_argument, 0, 's'},
+	                                     {"out", required_argument, 0, 'o'},
+	                                     {"progress-fd", required_argument, 0, 'p'},
+	                                     {"model", required_argument, 0, 'M'},
+	                                     {"activity-file", required_argument, 0, 'A'},
+	                                     {"sex", required_argument, 0, 'x'},
+	                                     {"activity", required_argument, 0, 'a'},
+	                                     {"hbe", required_argument, 0, 'H'},
+	                                     {"hbe-mass", required_argument, 0, 'W'},
+	                                     {"hbe-com", required_argument, 0, 'C'},
+	                                     {"hbe-inertia", required_argument, 0, 'I'},
+	                                     {"strength", required_argument, 0, 'P'},
+	                                     {"fatigue", required_argument, 0, 'F'},
+	                                     {"label", required_argument, 0, 'l'},
+	                                     {"help", no_argument, 0, 'h'},
+	                                     {0, 0, 0, 0}};
 	const char *setup_path = NULL, *out = NULL, *model_file = NULL, *act_file = NULL;
-	int pfd = -1, flags = 0, c;
+	int pfd = -1, flags = 0, c, arg_rc = 0;
 	json_t *fs = json_object(), *fh = NULL;
 	optind = 1;
 	opterr = 0;
@@ -218,8 +225,11 @@ int htat_cmd_run(int argc, char **argv)
 			out = optarg;
 			break;
 		case 'p':
-			if (cli_parse_double(optarg, &v) != 0 || v < 0 || v != floor(v) || v > 1 << 20)
-				return cli_usage("run", "--progress-fd: expected a file descriptor number, got '%s'", optarg);
+			if (cli_parse_double(optarg, &v) != 0 || v < 0 || v != floor(v) || v > 1 << 20) {
+				arg_rc = cli_usage("run", "--progress-fd: expected a file descriptor number, got '%s'",
+				                   optarg);
+				goto bad_args;
+			}
 			pfd = (int)v;
 			break;
 		case 'M':
@@ -239,26 +249,36 @@ int htat_cmd_run(int argc, char **argv)
 			json_object_set_new(fh, "preset", json_string(optarg)), flags = 1;
 			break;
 		case 'W':
-			if (cli_parse_double(optarg, &v) != 0)
-				return cli_usage("run", "--hbe-mass: expected kg, got '%s'", optarg);
+			if (cli_parse_double(optarg, &v) != 0) {
+				arg_rc = cli_usage("run", "--hbe-mass: expected kg, got '%s'", optarg);
+				goto bad_args;
+			}
 			fh = fh ? fh : json_object();
 			json_object_set_new(fh, "mass_kg", json_real(v)), flags = 1;
 			break;
 		case 'C':
-			if (parse_vec(optarg, &a, 3, 3) != 0)
-				return cli_usage("run", "--hbe-com: expected X,Y,Z in metres, got '%s'", optarg);
+			if (parse_vec(optarg, &a, 3, 3) != 0) {
+				arg_rc = cli_usage("run", "--hbe-com: expected X,Y,Z in metres, got '%s'", optarg);
+				goto bad_args;
+			}
 			fh = fh ? fh : json_object();
 			json_object_set_new(fh, "com_m", a), flags = 1;
 			break;
 		case 'I':
-			if (parse_vec(optarg, &a, 3, 6) != 0)
-				return cli_usage("run", "--hbe-inertia: expected IXX,IYY,IZZ[,IXY,IXZ,IYZ], got '%s'", optarg);
+			if (parse_vec(optarg, &a, 3, 6) != 0) {
+				arg_rc = cli_usage("run", "--hbe-inertia: expected IXX,IYY,IZZ[,IXY,IXZ,IYZ], got '%s'",
+				                   optarg);
+				goto bad_args;
+			}
 			fh = fh ? fh : json_object();
 			json_object_set_new(fh, "inertia_kgm2", a), flags = 1;
 			break;
 		case 'P':
-			if (cli_parse_double(optarg, &v) != 0)
-				return cli_usage("run", "--strength: expected a percentile from 5 to 95, got '%s'", optarg);
+			if (cli_parse_double(optarg, &v) != 0) {
+				arg_rc = cli_usage("run", "--strength: expected a percentile from 5 to 95, got '%s'",
+				                   optarg);
+				goto bad_args;
+			}
 			json_object_set_new(fs, "strength_percentile", json_real(v)), flags = 1;
 			break;
 		case 'F':
@@ -269,20 +289,38 @@ int htat_cmd_run(int argc, char **argv)
 			break;
 		case 'h':
 			fputs(help, stdout);
-			return 0;
-		default:
-			return cli_usage("run", "unknown option or missing value '%s'", argv[optind - 1]);
+			arg_rc = 0;
+			goto bad_args;
+		default: {
+			arg_rc = cli_usage("run", "unknown option or missing value '%s'", argv[optind - 1]);
+			goto bad_args;
+		}
 		}
 	}
-	if (fh)
+	if (fh) {
 		json_object_set_new(fs, "hbe", fh);
-	if (optind != argc)
-		return cli_usage("run", "unexpected argument '%s'", argv[optind]);
-	if (out == NULL)
-		return cli_usage("run", "%s", "--out DIR is required");
-	if ((setup_path != NULL) == (flags != 0))
-		return cli_usage("run", "%s", "give the setup either as --setup FILE or as flags (--sex, --activity, ...)");
+		fh = NULL;
+	}
+	if (optind != argc) {
+		arg_rc = cli_usage("run", "unexpected argument '%s'", argv[optind]);
+		goto bad_args;
+	}
+	if (out == NULL) {
+		arg_rc = cli_usage("run", "%s", "--out DIR is required");
+		goto bad_args;
+	}
+	if ((setup_path != NULL) == (flags != 0)) {
+		arg_rc = cli_usage("run", "%s",
+		                   "give the setup either as --setup FILE or as flags (--sex, --activity, ...)");
+		goto bad_args;
+	}
 
+	if (0) {
+	bad_args:
+		json_decref(fh);
+		json_decref(fs);
+		return arg_rc;
+	}
 	char err[SIM_ERR_LEN], field[SIM_NAME_LEN], path[4096];
 	const char *md = cli_models_dir();
 	struct sim_hbe_preset *presets = NULL;
@@ -297,7 +335,8 @@ int htat_cmd_run(int argc, char **argv)
 		text = slurp(setup_path, SETUP_MAX, &len);
 		if (text == NULL) {
 			free(presets);
-			snprintf(err, sizeof err, "%s: %s", setup_path, errno == EFBIG ? "larger than 1 MiB" : strerror(errno));
+			snprintf(err, sizeof err, "%s: %s", setup_path,
+			         errno == EFBIG ? "larger than 1 MiB" : strerror(errno));
 			return invalid("", err);
 		}
 	} else {
@@ -349,6 +388,8 @@ int htat_cmd_run(int argc, char **argv)
 	struct sim_cmc_opts co;
 	sim_cmc_opts_default(&co);
 	struct progress pr = {pfd, -1};
+	if (pfd >= 0)
+		signal(SIGPIPE, SIG_IGN); /* a closed progress pipe ends the run with EPIPE, not a signal */
 	co.progress = on_progress;
 	co.progress_ud = &pr;
 	if (sim_cmc_run(m, &s.hbe, act, pp.mf0, &co, &res, err) != 0)
@@ -363,21 +404,20 @@ int htat_cmd_run(int argc, char **argv)
 	free(canon);
 	const double *I = s.hbe.inertia_kgm2;
 	json_t *sj = json_pack(
-		"{s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:i, s:f, s:f, s:f, s:f, s:f, s:s, s:o, s:{s:f, s:[fff], "
-		"s:[ffffff]}, s:{s:s, s:f, s:f, s:f, s:f, s:f, s:f}, s:{s:f, s:f}, s:s}",
-		"t1c7_impulse_Ns", sum.t1c7_impulse_Ns, "t1c7_peak_N", sum.t1c7_peak_N, "t1c7_mean_N", sum.t1c7_mean_N,
-		"t1c7_compression_peak_N", sum.t1c7_compression_peak_N, "t1c7_compression_mean_N",
-		sum.t1c7_compression_mean_N, "t1c7_shear_peak_N", sum.t1c7_shear_peak_N, "t1c7_shear_mean_N",
-		sum.t1c7_shear_mean_N, "duration_s", sum.duration_s, "frames", sum.frames, "tracking_rms_deg",
-		sum.tracking_rms_deg, "tracking_max_deg", sum.tracking_max_deg, "reserve_peak_Nm", sum.reserve_peak_Nm,
-		"net_moment_peak_Nm", sum.net_moment_peak_Nm, "hbe_weight_moment_Ncm",
-		sim_hbe_weight_moment_Ncm(m, &s.hbe), "model_version", verhex, "setup",
-		setup_obj ? setup_obj : json_null(), "hbe", "mass_kg", s.hbe.mass_kg, "com_m", s.hbe.com_m[0],
-		s.hbe.com_m[1], s.hbe.com_m[2], "inertia_kgm2", I[0], I[1], I[2], I[3], I[4], I[5], "subject", "id",
-		model_file ? m->name : pp.subject.id, "stature_m", m->stature_m, "body_mass_kg", m->body_mass_kg,
-		"extension_Nm", st.extension_Nm, "flexion_Nm", st.flexion_Nm, "extensor_scale", st.extensor_scale,
-		"flexor_scale", st.flexor_scale, "initial_MF", "extensor", pp.mf_extensor, "flexor", pp.mf_flexor,
-		"activity", sim_activity_name(act));
+	    "{s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:i, s:f, s:f, s:f, s:f, s:f, s:s, s:o, s:{s:f, s:[fff], "
+	    "s:[ffffff]}, s:{s:s, s:f, s:f, s:f, s:f, s:f, s:f}, s:{s:f, s:f}, s:s}",
+	    "t1c7_impulse_Ns", sum.t1c7_impulse_Ns, "t1c7_peak_N", sum.t1c7_peak_N, "t1c7_mean_N", sum.t1c7_mean_N,
+	    "t1c7_compression_peak_N", sum.t1c7_compression_peak_N, "t1c7_compression_mean_N",
+	    sum.t1c7_compression_mean_N, "t1c7_shear_peak_N", sum.t1c7_shear_peak_N, "t1c7_shear_mean_N",
+	    sum.t1c7_shear_mean_N, "duration_s", sum.duration_s, "frames", sum.frames, "tracking_rms_deg",
+	    sum.tracking_rms_deg, "tracking_max_deg", sum.tracking_max_deg, "reserve_peak_Nm", sum.reserve_peak_Nm,
+	    "net_moment_peak_Nm", sum.net_moment_peak_Nm, "hbe_weight_moment_Ncm", sim_hbe_weight_moment_Ncm(m, &s.hbe),
+	    "model_version", verhex, "setup", setup_obj ? setup_obj : json_null(), "hbe", "mass_kg", s.hbe.mass_kg,
+	    "com_m", s.hbe.com_m[0], s.hbe.com_m[1], s.hbe.com_m[2], "inertia_kgm2", I[0], I[1], I[2], I[3], I[4], I[5],
+	    "subject", "id", model_file ? m->name : pp.subject.id, "stature_m", m->stature_m, "body_mass_kg",
+	    m->body_mass_kg, "extension_Nm", st.extension_Nm, "flexion_Nm", st.flexion_Nm, "extensor_scale",
+	    st.extensor_scale, "flexor_scale", st.flexor_scale, "initial_MF", "extensor", pp.mf_extensor, "flexor",
+	    pp.mf_flexor, "activity", sim_activity_name(act));
 	char *stext = sj ? json_dumps(sj, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(10)) : NULL;
 	json_decref(sj);
 	const char *jn[64];
@@ -397,10 +437,10 @@ int htat_cmd_run(int argc, char **argv)
 		}
 	}
 	free(stext);
-	json_t *tj = json_pack("{s:f, s:f, s:f, s:f, s:I, s:I}", "simulated_s", sum.duration_s, "optimisation_s",
-			       res->time_opt, "integration_s", res->time_integ, "reaction_s", res->time_react,
-			       "rhs_evaluations", (json_int_t)res->rhs_evals, "qp_iterations",
-			       (json_int_t)res->qp_iterations);
+	json_t *tj =
+	    json_pack("{s:f, s:f, s:f, s:f, s:I, s:I}", "simulated_s", sum.duration_s, "optimisation_s", res->time_opt,
+	              "integration_s", res->time_integ, "reaction_s", res->time_react, "rhs_evaluations",
+	              (json_int_t)res->rhs_evals, "qp_iterations", (json_int_t)res->qp_iterations);
 	char *ttext = tj ? json_dumps(tj, JSON_INDENT(2)) : NULL;
 	json_decref(tj);
 	if (ttext)
