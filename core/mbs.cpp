@@ -78,6 +78,8 @@ struct sim_mbs {
 	void *torso_ud = nullptr;
 	State state;
 	int nc = 0, nm = 0;
+	/* in_sub[j * nbodies + i]: model body i moves with cervical joint j */
+	std::vector<char> in_sub;
 };
 
 namespace {
@@ -311,6 +313,15 @@ bool build(sim_mbs *b, char *err)
 	}
 	Force::Custom(b->forces, new NeckForce(b));
 
+	/* Which bodies each cervical joint carries (its child's subtree). */
+	b->in_sub.assign(b->cerv.size() * (size_t)m.nbodies, 0);
+	for (size_t j = 0; j < b->cerv.size(); j++)
+		for (int i = 0; i < m.nbodies; i++)
+			for (int a = i; a >= 0; a = m.joints[a].parent)
+				if (a == b->cerv[j]) {
+					b->in_sub[j * (size_t)m.nbodies + (size_t)i] = 1;
+					break;
+				}
 	b->system.realizeTopology();
 	b->state = b->system.getDefaultState();
 	for (level_dof &d : b->dofs) {
@@ -478,15 +489,54 @@ void sim_mbs_muscle_lengths(struct sim_mbs *b, double *len, double *vel)
 
 void sim_mbs_moment_arms(struct sim_mbs *b, double *R)
 {
-	Vector_<SpatialVec> F(b->matter.getNumBodies());
-	Vector g;
+	/* The hot path of CMC, done directly rather than with one Jacobian-
+	 * transpose product per muscle: a gimbal's generalised forces are the
+	 * moment about its centre along its three rotation axes (u = qdot, so
+	 * the axes are H's columns: F's x, then y turned by the first angle,
+	 * then z turned by the first two), and a force on a body moves only the
+	 * joints that carry that body.  sim_mbs_joint_moment_arms keeps the
+	 * Jacobian-transpose form; the tests check one against the other. */
+	const sim_model &m = *b->m;
+	const State &st = b->state;
+	size_t nj = b->cerv.size();
+	std::vector<Vec3> ax(3 * nj), ctr(nj);
+	for (size_t j = 0; j < nj; j++) {
+		const MobilizedBody &mb = b->mobod[b->cerv[j]];
+		Rotation R0 = mb.getParentMobilizedBody().getBodyTransform(st).R() * mb.getInboardFrame(st).R();
+		Rotation R1 = R0 * Rotation(st.getQ()[b->dofs[3 * j].q], XAxis);
+		Rotation R2 = R1 * Rotation(st.getQ()[b->dofs[3 * j + 1].q], YAxis);
+		ax[3 * j] = R0 * Vec3(1, 0, 0);
+		ax[3 * j + 1] = R1 * Vec3(0, 1, 0);
+		ax[3 * j + 2] = R2 * Vec3(0, 0, 1);
+		ctr[j] = mb.getBodyTransform(st) * mb.getOutboardFrame(st).p();
+	}
+	for (int i = 0; i < b->nc * b->nm; i++)
+		R[i] = 0;
 	for (int k = 0; k < b->nm; k++) {
-		unit_tension_forces(b, k, F, g);
-		for (int c = 0; c < b->nc; c++)
-			R[c * b->nm + k] = 0;
-		for (const level_dof &d : b->dofs)
-			if (d.master >= 0)
-				R[d.master * b->nm + k] += d.ratio * g[d.u];
+		const sim_muscle &mu = m.muscles[k];
+		for (int i = 0; i + 1 < mu.npts; i++) {
+			int ba = mu.pts[i].body, bb = mu.pts[i + 1].body;
+			Vec3 pa = b->mobod[ba].findStationLocationInGround(st, Vec3(mu.pts[i].p[0], mu.pts[i].p[1], mu.pts[i].p[2]));
+			Vec3 pb = b->mobod[bb].findStationLocationInGround(
+				st, Vec3(mu.pts[i + 1].p[0], mu.pts[i + 1].p[1], mu.pts[i + 1].p[2]));
+			Vec3 dir = pb - pa;
+			double len = dir.norm();
+			if (len < 1e-12)
+				continue;
+			dir /= len; /* unit tension: +dir on a's body at pa, -dir on b's at pb */
+			for (size_t j = 0; j < nj; j++) {
+				bool ia = b->in_sub[j * (size_t)m.nbodies + (size_t)ba] != 0;
+				bool ib = b->in_sub[j * (size_t)m.nbodies + (size_t)bb] != 0;
+				if (ia == ib)
+					continue; /* both or neither moved by joint j: no moment arm */
+				Vec3 mom = ia ? Vec3(cross(pa - ctr[j], dir)) : Vec3(cross(ctr[j] - pb, dir));
+				for (int a = 0; a < 3; a++) {
+					const level_dof &d = b->dofs[3 * j + (size_t)a];
+					if (d.master >= 0)
+						R[d.master * b->nm + k] += d.ratio * dot(ax[3 * j + (size_t)a], mom);
+				}
+			}
+		}
 	}
 }
 

@@ -95,6 +95,33 @@ static void test_moment_arms_are_minus_dl_dq(void **state)
 	free(Lm);
 }
 
+/* The direct moment arms (CMC's hot path) equal the Jacobian-transpose
+ * ones of every level folded through the coupling ratios. */
+static void test_moment_arms_match_jacobian_transpose(void **state)
+{
+	struct fx *f = *state;
+	int nj = sim_mbs_njoints(f->b);
+	double q[SIM_MAX_COORDS], u[SIM_MAX_COORDS] = {0};
+	some_pose(f->m, 0.7, q);
+	double *R = malloc(sizeof(double) * f->nc * f->nm), *J = malloc(sizeof(double) * 3 * nj * f->nm);
+	sim_mbs_set_state(f->b, 0, q, u, NULL);
+	sim_mbs_moment_arms(f->b, R);
+	sim_mbs_joint_moment_arms(f->b, J);
+	for (int c = 0; c < f->nc; c++)
+		for (int k = 0; k < f->nm; k++) {
+			double r = 0;
+			for (int j = 0; j < nj; j++) {
+				const struct sim_joint *jt = &f->m->joints[sim_mbs_joint_index(f->b, j)];
+				for (int a = 0; a < 3; a++)
+					if (jt->coord[a] == c)
+						r += jt->ratio[a] * J[(3 * j + a) * f->nm + k];
+			}
+			assert_true(fabs(R[c * f->nm + k] - r) < 1e-13);
+		}
+	free(R);
+	free(J);
+}
+
 static void test_lengths_match_plain_c_kinematics(void **state)
 {
 	struct fx *f = *state;
@@ -388,6 +415,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_moment_arms_are_minus_dl_dq),
+		cmocka_unit_test(test_moment_arms_match_jacobian_transpose),
 		cmocka_unit_test(test_lengths_match_plain_c_kinematics),
 		cmocka_unit_test(test_lengthening_velocity_is_minus_r_u),
 		cmocka_unit_test(test_mass_and_com_equal_model_file),
