@@ -418,6 +418,26 @@ int htat_cmd_run(int argc, char **argv)
 	    m->body_mass_kg, "extension_Nm", st.extension_Nm, "flexion_Nm", st.flexion_Nm, "extensor_scale",
 	    st.extensor_scale, "flexor_scale", st.flexor_scale, "initial_MF", "extensor", pp.mf_extensor, "flexor",
 	    pp.mf_flexor, "activity", sim_activity_name(act));
+	/* Say when the result should not be trusted. */
+	json_t *warn = json_array();
+	if (sum.reserve_peak_Nm > 0.05 * sum.net_moment_peak_Nm) {
+		char w[256];
+		snprintf(w, sizeof w,
+			 "reserve torques reach %.0f %% of the peak net joint moment: the muscles cannot carry this "
+			 "load, so the T1-C7 reaction is not a muscle-driven result",
+			 100 * sum.reserve_peak_Nm / sum.net_moment_peak_Nm);
+		json_array_append_new(warn, json_string(w));
+	}
+	if (sum.tracking_rms_deg > 0.5) {
+		char w[160];
+		snprintf(w, sizeof w, "the neck tracked the activity with %.2f deg RMS error (more than 0.5 deg)",
+			 sum.tracking_rms_deg);
+		json_array_append_new(warn, json_string(w));
+	}
+	if (sj)
+		json_object_set_new(sj, "warnings", warn);
+	else
+		json_decref(warn);
 	char *stext = sj ? json_dumps(sj, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(10)) : NULL;
 	json_decref(sj);
 	const char *jn[64];
