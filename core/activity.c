@@ -506,6 +506,18 @@ static void zxy_angles(const double R[9], double out[3])
 	out[2] = atan2(-R[6], R[8]);
 }
 
+/* R = Rz(a) Rx(b) Ry(c), row-major. */
+static void zxy_matrix(double a, double b, double c, double R[9])
+{
+	double ca = cos(a), sa = sin(a), cb = cos(b), sb = sin(b), cc = cos(c), sc = sin(c);
+	/* Rz Rx */
+	double A[9] = {ca, -sa * cb, sa * sb, sa, ca * cb, -ca * sb, 0, sb, cb};
+	double Ry[9] = {cc, 0, sc, 0, 1, 0, -sc, 0, cc};
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			R[3 * i + j] = A[3 * i] * Ry[j] + A[3 * i + 1] * Ry[3 + j] + A[3 * i + 2] * Ry[6 + j];
+}
+
 /* C = A^T B */
 static void mat_tmul(const double A[9], const double B[9], double C[9])
 {
@@ -1045,6 +1057,44 @@ static struct sim_table *derive_gait(const struct kind_info *ki, const struct si
 			v[i] -= mean_rm[j];
 	}
 	const double ry_mean = wmean(g.col[2], g.w, N);
+
+	/* T1 from the head: place T1 so that the model's skull centre of mass,
+	 * posed with the frame's neck angles and turned by the torso's final
+	 * orientation, sits at the measured head point (the mean of Top.Head and
+	 * the temples).  The head's motion is what loads the neck; an acromion
+	 * midpoint rides on the shoulder girdle instead (arm swing) and made the
+	 * model's skull move 44 / 100 mm where the head moved 53 / 88 mm. */
+	{
+		const double fe0 = ROM_FE_C2T1 + ROM_FE_SKULLC2, lb0 = ROM_LB_C2T1 + ROM_LB_SKULLC2,
+			     ar0 = ROM_AR_C2T1 + ROM_AR_SKULLC2;
+		const double sh[3] = {ROM_FE_C2T1 / fe0, ROM_LB_C2T1 / lb0, ROM_AR_C2T1 / ar0};
+		double(*PR)[9] = malloc((size_t)m->nbodies * sizeof *PR);
+		double(*PP)[3] = malloc((size_t)m->nbodies * sizeof *PP);
+		if (PR == NULL || PP == NULL) {
+			free(PR);
+			free(PP);
+			return gait_fail(&g, sim_error(err, SIM_ENOMEM, "out of memory"));
+		}
+		const int sk = m->head_body;
+		for (int i = 0; i < N; i++) {
+			double q[SIM_MAX_COORDS] = {0}, Rt[9], c[3], hp[3];
+			for (int j = 0; j < 3; j++) {
+				q[idx[j]] = sh[j] * g.col[6 + j][i];
+				q[idx[3 + j]] = (1 - sh[j]) * g.col[6 + j][i];
+			}
+			sim_model_pose(m, q, PR, PP);
+			for (int a = 0; a < 3; a++) {
+				c[a] = PP[sk][a] + PR[sk][3 * a] * m->bodies[sk].com[0] +
+				       PR[sk][3 * a + 1] * m->bodies[sk].com[1] + PR[sk][3 * a + 2] * m->bodies[sk].com[2];
+				hp[a] = (g.mk[i][MK_TOP][a] + g.mk[i][MK_RTEMP][a] + g.mk[i][MK_LTEMP][a]) / 3.0;
+			}
+			zxy_matrix(g.col[0][i], g.col[1][i], g.col[2][i], Rt);
+			for (int a = 0; a < 3; a++)
+				g.col[3 + a][i] = hp[a] - (Rt[3 * a] * c[0] + Rt[3 * a + 1] * c[1] + Rt[3 * a + 2] * c[2]);
+		}
+		free(PR);
+		free(PP);
+	}
 	const double x0 = g.col[3][0], z0 = g.col[5][0];
 	for (int i = 0; i < N; i++) {
 		g.col[3][i] -= x0;
@@ -1130,7 +1180,9 @@ static struct sim_table *derive_gait(const struct kind_info *ki, const struct si
 	hdr_add(&h, "torso_frame=y from V.Sacral to the acromion midpoint, z from L.Acromium to R.Acromium made "
 		    "orthogonal, x = y cross z (the sternum is on +x); angles body-fixed z-x-y, R = Rz(rz) Rx(rx) "
 		    "Ry(ry)");
-	hdr_add(&h, "t1_point=the acromion midpoint stands for T1 (the markers have no C7/T1 marker); torso_tx "
+	hdr_add(&h, "t1_point=T1 placed so that the model's skull centre of mass (posed with the frame's neck "
+		    "angles, turned by the torso's orientation) sits at the measured head point, the mean of "
+		    "Top.Head and the temples (the markers have no C7/T1 marker); torso_tx "
 		    "and torso_tz have the first frame's horizontal position subtracted, torso_ty is the height "
 		    "above the lab floor");
 	hdr_add(&h, "head_frame=z from L.Temple to R.Temple, y from the temple midpoint to Top.Head made "

@@ -541,6 +541,24 @@ static struct sim_table *synthetic_trc(double psi, bool sternum_behind, const ch
 	return t;
 }
 
+/* The skull's centre of mass relative to T1 (torso unrotated) for the neck
+ * angles of row r of an activity table. */
+static void skull_com_rel_t1(const struct sim_model *m, const struct sim_table *t, int r, double c[3])
+{
+	double(*R)[9] = malloc((size_t)m->nbodies * sizeof(*R));
+	double(*p)[3] = malloc((size_t)m->nbodies * sizeof(*p));
+	double q[SIM_MAX_COORDS];
+	for (int i = 0; i < m->ncoords; i++)
+		q[i] = sim_table_get(t, r, sim_table_col(t, m->coords[i].name));
+	sim_model_pose(m, q, R, p);
+	const int s = m->head_body;
+	for (int k = 0; k < 3; k++)
+		c[k] = p[s][k] + R[s][3 * k] * m->bodies[s].com[0] + R[s][3 * k + 1] * m->bodies[s].com[1] +
+		       R[s][3 * k + 2] * m->bodies[s].com[2];
+	free(R);
+	free(p);
+}
+
 static void test_derive_synthetic(void **state)
 {
 	(void)state;
@@ -576,9 +594,19 @@ static void test_derive_synthetic(void **state)
 		/* the trunk does not rotate: its pitch and roll minus their means are 0 */
 		assert_true(fabs(sim_table_get(a, r, 1)) < 1e-9 && fabs(sim_table_get(a, r, 2)) < 1e-9);
 		assert_true(fabs(sim_table_get(a, r, 3)) < 1e-9);
-		/* T1 = acromion midpoint: 1.45 m + the 2 Hz bounce (|H|^2 = 0.9999) */
-		assert_true(fabs(sim_table_get(a, r, 5) - (1.45 + 0.02 * sin(4 * PI * (ts + tt)))) < 1e-5);
-		assert_true(fabs(sim_table_get(a, r, 4)) < 1e-9 && fabs(sim_table_get(a, r, 6)) < 1e-9);
+		/* T1 is placed so that the model's skull centre of mass sits at the
+		 * head point (the mean of the three head markers as built below:
+		 * the 2 Hz bounce and the head pitch, |H|^2 = 0.9999 at 2 Hz) */
+		double cr[3], c0[3];
+		skull_com_rel_t1(m, a, r, cr);
+		skull_com_rel_t1(m, a, 0, c0);
+		double hy = 1.66 + 0.02 * sin(4 * PI * (ts + tt)) + (sin(th) * (0.02 - 0.06) + cos(th) * (1.75 - 1.66)) / 3;
+		double hx = 0.06 + (cos(th) * (0.02 - 0.06) - sin(th) * (1.75 - 1.66)) / 3;
+		double th0 = 0.1 * sin(2 * PI * ts);
+		double hx0 = 0.06 + (cos(th0) * (0.02 - 0.06) - sin(th0) * (1.75 - 1.66)) / 3;
+		assert_true(fabs(sim_table_get(a, r, 5) + cr[1] - hy) < 1e-4);
+		assert_true(fabs(sim_table_get(a, r, 4) + cr[0] - (hx - hx0 + c0[0])) < 1e-4);
+		assert_true(fabs(sim_table_get(a, r, 6)) < 1e-9);
 		/* the lab's heading does not matter */
 		for (int c = 1; c < a->ncols; c++)
 			if (fabs(sim_table_get(a, r, c) - sim_table_get(b, r, c)) > 1e-9)
@@ -712,13 +740,11 @@ static void check_gait_file(const char *kind, double want_exc, double want_caden
 		      1000 * want_exc);
 	assert_true(fabs(exc - want_exc) <= 0.15 * want_exc);
 	/* the same figure from the file's own kinematics (torso pose + model
-	 * neck): T1 is the acromion midpoint, which rides on the shoulder
-	 * girdle (arm swing) rather than the thorax, and the model's neck only
-	 * rotates, so the skull follows the shoulders: 44 mm walking, 100 mm
-	 * running.  +-25 % bounds that documented approximation. */
+	 * neck): T1 is placed so that the model's skull follows the head
+	 * point, so the two agree to the resampling (< 0.5 mm) */
 	double mexc = model_head_excursion(m, t);
 	print_message("# %s: model skull excursion from the file %.1f mm\n", kind, 1000 * mexc);
-	assert_true(fabs(mexc - want_exc) <= 0.25 * want_exc);
+	assert_true(fabs(mexc - exc) <= 5e-4);
 	/* the split by range of motion: pitch2/pitch1 = 82/40, roll 67/13,
 	 * yaw 55/77, to the 10 significant digits of the text */
 	const char *pairs[3][2] = {{"pitch2", "pitch1"}, {"roll2", "roll1"}, {"yaw2", "yaw1"}};
