@@ -39,7 +39,9 @@ OPT     := -O1 -g -fno-omit-frame-pointer -fsanitize=$(SANITIZE)
 LDSAN   := -fsanitize=$(SANITIZE)
 endif
 
-MODELS_DIR := $(abspath models)
+# Where htat-sim looks for models by default ($HTAT_MODELS overrides it):
+# this tree's models/ for development; the installed copy for `make install`.
+MODELS_DIR ?= $(abspath models)
 CPPFLAGS += -Icore -Idaemon -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
 CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS)
 CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
@@ -125,12 +127,13 @@ models: $(BUILD)/htat-sim
 debug:
 	$(Q)$(MAKE) OPT="-O0 -g3" BUILD=build-debug
 
-install: all
+install:
+	$(Q)$(MAKE) --no-print-directory BUILD=build-install MODELS_DIR=$(PREFIX)/share/htat/models build-install/htat-sim
 	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/htat/models
-	install -m 0755 $(BUILD)/htat-sim $(DESTDIR)$(PREFIX)/bin/
+	install -m 0755 build-install/htat-sim $(DESTDIR)$(PREFIX)/bin/
 	cp -r models/. $(DESTDIR)$(PREFIX)/share/htat/models/
 
 clean:
-	rm -rf $(BUILD) build-debug
+	rm -rf $(BUILD) build-debug build-install build-san
 
 -include $(CORE_OBJ:.o=.d) $(SIM_OBJ:.o=.d) $(TEST_BIN:=.d) $(BENCH_BIN:=.d)
