@@ -80,6 +80,10 @@ struct sim_mbs {
 	int nc = 0, nm = 0;
 	/* in_sub[j * nbodies + i]: model body i moves with cervical joint j */
 	std::vector<char> in_sub;
+	/* every model body's pose and spatial velocity in ground at the state
+	 * last set (read once per state: Simbody's cache lookups are costly) */
+	std::vector<Transform> X;
+	std::vector<SpatialVec> V;
 };
 
 namespace {
@@ -343,6 +347,32 @@ void put_masters(sim_mbs *b, const double *q, const double *u)
 	}
 }
 
+/* Read every body's pose and velocity once after the state is realized. */
+void load_poses(sim_mbs *b)
+{
+	int nb = b->m->nbodies;
+	b->X.resize((size_t)nb);
+	b->V.resize((size_t)nb);
+	for (int i = 0; i < nb; i++) {
+		b->X[(size_t)i] = b->mobod[(size_t)i].getBodyTransform(b->state);
+		b->V[(size_t)i] = b->mobod[(size_t)i].getBodyVelocity(b->state);
+	}
+}
+
+/* Path point i of muscle k in ground, from the cached poses. */
+inline Vec3 point_ground(const sim_mbs *b, const sim_path_point &pp)
+{
+	return b->X[(size_t)pp.body] * Vec3(pp.p[0], pp.p[1], pp.p[2]);
+}
+
+/* Its velocity in ground: v_B + w_B x (R_GB p). */
+inline Vec3 point_velocity(const sim_mbs *b, const sim_path_point &pp)
+{
+	const SpatialVec &v = b->V[(size_t)pp.body];
+	Vec3 r = b->X[(size_t)pp.body].R() * Vec3(pp.p[0], pp.p[1], pp.p[2]);
+	return v[1] + cross(v[0], r);
+}
+
 void set_inputs(sim_mbs *b, const double *f, const double *tau)
 {
 	for (int k = 0; k < b->nm; k++)
@@ -453,6 +483,7 @@ int sim_mbs_set_state(struct sim_mbs *b, double t, const double *q, const double
 		put_masters(b, q, u);
 		b->system.prescribe(b->state);
 		b->system.realize(b->state, Stage::Velocity);
+		load_poses(b);
 	} catch (const std::exception &e) {
 		return sim_error(err, SIM_ENUMERIC, "state: %s", e.what());
 	}
@@ -466,19 +497,11 @@ void sim_mbs_muscle_lengths(struct sim_mbs *b, double *len, double *vel)
 		const sim_muscle &mu = m.muscles[k];
 		double L = 0, V = 0;
 		for (int i = 0; i + 1 < mu.npts; i++) {
-			const MobilizedBody &ba = b->mobod[mu.pts[i].body];
-			const MobilizedBody &bb = b->mobod[mu.pts[i + 1].body];
-			Vec3 pa(mu.pts[i].p[0], mu.pts[i].p[1], mu.pts[i].p[2]);
-			Vec3 pb(mu.pts[i + 1].p[0], mu.pts[i + 1].p[1], mu.pts[i + 1].p[2]);
-			Vec3 d = bb.findStationLocationInGround(b->state, pb) -
-				 ba.findStationLocationInGround(b->state, pa);
+			Vec3 d = point_ground(b, mu.pts[i + 1]) - point_ground(b, mu.pts[i]);
 			double l = d.norm();
 			L += l;
-			if (l > 1e-12) {
-				Vec3 dv = bb.findStationVelocityInGround(b->state, pb) -
-					  ba.findStationVelocityInGround(b->state, pa);
-				V += dot(d, dv) / l;
-			}
+			if (l > 1e-12)
+				V += dot(d, point_velocity(b, mu.pts[i + 1]) - point_velocity(b, mu.pts[i])) / l;
 		}
 		if (len)
 			len[k] = L;
@@ -516,9 +539,7 @@ void sim_mbs_moment_arms(struct sim_mbs *b, double *R)
 		const sim_muscle &mu = m.muscles[k];
 		for (int i = 0; i + 1 < mu.npts; i++) {
 			int ba = mu.pts[i].body, bb = mu.pts[i + 1].body;
-			Vec3 pa = b->mobod[ba].findStationLocationInGround(st, Vec3(mu.pts[i].p[0], mu.pts[i].p[1], mu.pts[i].p[2]));
-			Vec3 pb = b->mobod[bb].findStationLocationInGround(
-				st, Vec3(mu.pts[i + 1].p[0], mu.pts[i + 1].p[1], mu.pts[i + 1].p[2]));
+			Vec3 pa = point_ground(b, mu.pts[i]), pb = point_ground(b, mu.pts[i + 1]);
 			Vec3 dir = pb - pa;
 			double len = dir.norm();
 			if (len < 1e-12)

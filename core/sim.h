@@ -347,7 +347,8 @@ typedef void (*sim_torso_fn)(double t, double q[6], double qd[6], double qdd[6],
  * sim_mbs_set_torso() is called. */
 struct sim_mbs *sim_mbs_new(const struct sim_model *m, const struct sim_hbe *hbe, char *err);
 void sim_mbs_free(struct sim_mbs *b);
-/* fn may be NULL (zero pose); fn and ud must outlive b. */
+/* fn may be NULL (zero pose); fn and ud must outlive b. Call
+ * sim_mbs_set_state() afterwards: the queries below read the state last set. */
 void sim_mbs_set_torso(struct sim_mbs *b, sim_torso_fn fn, void *ud);
 int sim_mbs_ncoords(const struct sim_mbs *b);
 int sim_mbs_nmuscles(const struct sim_mbs *b);
