@@ -641,7 +641,7 @@ int sim_mbs_forward(struct sim_mbs *b, const double *f, const double *tau, doubl
 	return 0;
 }
 
-int sim_mbs_reactions(struct sim_mbs *b, const double *f, const double *tau, double *in_ground,
+int sim_mbs_reactions_simbody(struct sim_mbs *b, const double *f, const double *tau, double *in_ground,
 		      double *in_child, char *err)
 {
 	Vector_<SpatialVec> r;
@@ -670,6 +670,145 @@ int sim_mbs_reactions(struct sim_mbs *b, const double *f, const double *tau, dou
 				in_child[6 * j + 3 + i] = Mc[i];
 			}
 		}
+	}
+	return 0;
+}
+
+int sim_mbs_reactions(struct sim_mbs *b, const double *f, const double *tau, double *in_ground,
+		      double *in_child, char *err)
+{
+	/* Newton-Euler on the subtree each joint carries: the reaction on the
+	 * child at the joint centre is the subtree's inertial wrench minus
+	 * gravity and the muscle forces acting on it, with the accelerations of
+	 * the coupled equations of motion (M qdd = R f + tau - h) mapped to
+	 * every body by Simbody.  Equal to Simbody's mobilizer reactions (which
+	 * sim_mbs_reactions_simbody computes, ten times slower, and the tests
+	 * compare) because a joint's own mobility and coupling torques are part
+	 * of what it transmits either way. */
+	const sim_model &m = *b->m;
+	int nc = b->nc, nm = b->nm;
+	std::vector<double> R((size_t)(nc * nm) + 1), Mm((size_t)(nc * nc)), h((size_t)nc), g((size_t)nc);
+	try {
+		sim_mbs_moment_arms(b, R.data());
+		sim_mbs_mass_matrix(b, Mm.data());
+		sim_mbs_bias(b, h.data());
+		for (int i = 0; i < nc; i++) {
+			g[(size_t)i] = (tau ? tau[i] : 0) - h[(size_t)i];
+			for (int k = 0; k < nm; k++)
+				g[(size_t)i] += R[(size_t)(i * nm + k)] * (f ? f[k] : 0);
+		}
+		Matrix Ms(nc, nc);
+		Vector gv(nc), qdd;
+		for (int i = 0; i < nc; i++) {
+			gv[i] = g[(size_t)i];
+			for (int j = 0; j < nc; j++)
+				Ms(i, j) = Mm[(size_t)(i * nc + j)];
+		}
+		FactorLU lu(Ms);
+		lu.solve(gv, qdd);
+		Vector udot(b->state.getNU(), 0.0);
+		double a[6] = {0}, ad[6] = {0}, add[6] = {0};
+		if (b->torso_fn)
+			b->torso_fn(b->state.getTime(), a, ad, add, b->torso_ud);
+		Real bq[6];
+		torso_to_bushing(add, bq);
+		UIndex u0 = b->torso.getFirstUIndex(b->state);
+		for (int i = 0; i < 6; i++)
+			udot[u0 + i] = bq[i];
+		for (const level_dof &d : b->dofs)
+			udot[d.u] = d.master < 0 ? 0 : d.ratio * qdd[d.master];
+		Vector_<SpatialVec> A;
+		b->matter.calcBodyAccelerationFromUDot(b->state, udot, A);
+
+		Vec3 grav(m.gravity[0], m.gravity[1], m.gravity[2]);
+		size_t nj = b->cerv.size();
+		std::vector<Vec3> Fj(nj, Vec3(0)), Mj(nj, Vec3(0)), cj(nj);
+		for (size_t j = 0; j < nj; j++) {
+			const MobilizedBody &mb = b->mobod[b->cerv[j]];
+			cj[j] = mb.getBodyTransform(b->state) * mb.getOutboardFrame(b->state).p();
+		}
+		/* inertial wrench minus gravity of one body, into every joint carrying it */
+		auto body_term = [&](const MobilizedBody &mb, double mass, const Vec3 &com, const Inertia &Ic,
+				     const std::vector<char> *carried) {
+			const Transform &X = mb.getBodyTransform(b->state);
+			const SpatialVec &V = mb.getBodyVelocity(b->state);
+			const SpatialVec &Ab = A[mb.getMobilizedBodyIndex()];
+			Vec3 r = X.R() * com, c = X.p() + r;
+			Vec3 w = V[0], al = Ab[0];
+			Vec3 acom = Ab[1] + cross(al, r) + cross(w, cross(w, r));
+			Inertia IG = Ic.reexpress(~X.R());
+			Vec3 F = mass * (acom - grav);
+			Vec3 Mc = IG * al + cross(w, IG * w);
+			for (size_t j = 0; j < nj; j++) {
+				if (carried && !(*carried)[j])
+					continue;
+				Fj[j] += F;
+				Mj[j] += Mc + cross(c - cj[j], F);
+			}
+		};
+		std::vector<char> carried(nj);
+		for (int i = 0; i < m.nbodies; i++) {
+			bool any = false;
+			for (size_t j = 0; j < nj; j++)
+				any |= (carried[j] = b->in_sub[j * (size_t)m.nbodies + (size_t)i]) != 0;
+			if (!any || m.bodies[i].mass == 0)
+				continue;
+			const sim_body &bd = m.bodies[i];
+			body_term(b->mobod[(size_t)i], bd.mass, Vec3(bd.com[0], bd.com[1], bd.com[2]),
+				  Inertia(Vec3(bd.inertia[0], bd.inertia[1], bd.inertia[2]),
+					  Vec3(bd.inertia[3], bd.inertia[4], bd.inertia[5])),
+				  &carried);
+		}
+		if (b->hbe_body.isInSubsystem()) {
+			const sim_hbe &hh = b->hbe;
+			body_term(b->hbe_body, hh.mass_kg, Vec3(0),
+				  Inertia(Vec3(hh.inertia_kgm2[0], hh.inertia_kgm2[1], hh.inertia_kgm2[2]),
+					  Vec3(hh.inertia_kgm2[3], hh.inertia_kgm2[4], hh.inertia_kgm2[5])),
+				  nullptr); /* welded to the skull: carried by every joint */
+		}
+		/* muscle forces on the subtree: subtract them */
+		for (int k = 0; f && k < nm; k++) {
+			if (f[k] == 0)
+				continue;
+			const sim_muscle &mu = m.muscles[k];
+			for (int i = 0; i + 1 < mu.npts; i++) {
+				int ba = mu.pts[i].body, bb = mu.pts[i + 1].body;
+				Vec3 pa = point_ground(b, mu.pts[i]), pb = point_ground(b, mu.pts[i + 1]);
+				Vec3 dir = pb - pa;
+				double len = dir.norm();
+				if (len < 1e-12)
+					continue;
+				Vec3 F = f[k] / len * dir; /* on a at pa; -F on b at pb */
+				for (size_t j = 0; j < nj; j++) {
+					if (b->in_sub[j * (size_t)m.nbodies + (size_t)ba]) {
+						Fj[j] -= F;
+						Mj[j] -= cross(pa - cj[j], F);
+					}
+					if (b->in_sub[j * (size_t)m.nbodies + (size_t)bb]) {
+						Fj[j] += F;
+						Mj[j] += cross(pb - cj[j], F);
+					}
+				}
+			}
+		}
+		for (size_t j = 0; j < nj; j++) {
+			if (in_ground) {
+				for (int i = 0; i < 3; i++) {
+					in_ground[6 * j + i] = Fj[j][i];
+					in_ground[6 * j + 3 + i] = Mj[j][i];
+				}
+			}
+			if (in_child) {
+				const Rotation &Rc = b->mobod[b->cerv[j]].getBodyRotation(b->state);
+				Vec3 Fc = ~Rc * Fj[j], Mc = ~Rc * Mj[j];
+				for (int i = 0; i < 3; i++) {
+					in_child[6 * j + i] = Fc[i];
+					in_child[6 * j + 3 + i] = Mc[i];
+				}
+			}
+		}
+	} catch (const std::exception &e) {
+		return sim_error(err, SIM_ENUMERIC, "joint reactions: %s", e.what());
 	}
 	return 0;
 }

@@ -385,6 +385,11 @@ int sim_mbs_forward(struct sim_mbs *b, const double *f, const double *tau, doubl
  * njoints*6 values, expressed in ground and in the child body frame. */
 int sim_mbs_reactions(struct sim_mbs *b, const double *f, const double *tau,
 		      double *in_ground, double *in_child, char *err);
+/* The same through Simbody's constrained forward dynamics and
+ * calcMobilizerReactionForces: about ten times slower; the reference the
+ * tests hold sim_mbs_reactions to. */
+int sim_mbs_reactions_simbody(struct sim_mbs *b, const double *f, const double *tau, double *in_ground,
+			      double *in_child, char *err);
 /* Total mass and centre of mass in ground of all bodies (HBE included). */
 void sim_mbs_mass_properties(struct sim_mbs *b, double *mass, double com[3]);
 /* A point fixed on model body `body` (or -1 for the HBE centre of mass), in ground. */

@@ -398,6 +398,35 @@ static void test_muscle_force_enters_reaction(void **state)
 	free(r1);
 }
 
+/* The Newton-Euler reactions equal Simbody's mobilizer reactions at a
+ * moving state with muscle forces, reserves, a moving torso and an HBE. */
+static void test_reactions_match_simbody(void **state)
+{
+	struct fx *f = *state;
+	struct sim_hbe h = {.mass_kg = 2.5, .com_m = {0.06, 0.04, 0.01}, .inertia_kgm2 = {0.01, 0.012, 0.011, 0.001, 0, 0}};
+	for (int withh = 0; withh < 2; withh++) {
+		struct sim_mbs *b = sim_mbs_new(f->m, withh ? &h : NULL, NULL);
+		assert_non_null(b);
+		sim_mbs_set_torso(b, torso_bounce, NULL);
+		int nj = sim_mbs_njoints(b), nm = f->nm;
+		double q[SIM_MAX_COORDS], u[SIM_MAX_COORDS], tau[SIM_MAX_COORDS];
+		some_pose(f->m, 0.6, q);
+		for (int c = 0; c < f->nc; c++)
+			u[c] = 0.4 - 0.15 * c, tau[c] = 0.2 * (c - 3);
+		double *fm = malloc(sizeof(double) * nm), *a = malloc(sizeof(double) * 12 * nj);
+		double *bref = malloc(sizeof(double) * 12 * nj);
+		for (int k = 0; k < nm; k++)
+			fm[k] = 3.0 + 7.0 * (k % 5);
+		assert_int_equal(sim_mbs_set_state(b, 0.23, q, u, NULL), 0);
+		assert_int_equal(sim_mbs_reactions(b, fm, tau, a, a + 6 * nj, NULL), 0);
+		assert_int_equal(sim_mbs_reactions_simbody(b, fm, tau, bref, bref + 6 * nj, NULL), 0);
+		for (int i = 0; i < 12 * nj; i++)
+			assert_true(fabs(a[i] - bref[i]) < 1e-7 * (1 + fabs(bref[i])));
+		free(fm), free(a), free(bref);
+		sim_mbs_free(b);
+	}
+}
+
 static void test_bad_input_is_rejected(void **state)
 {
 	struct fx *f = *state;
@@ -423,6 +452,7 @@ int main(void)
 		cmocka_unit_test(test_reaction_carries_weight_static),
 		cmocka_unit_test(test_reaction_carries_weight_and_inertia_with_hbe),
 		cmocka_unit_test(test_muscle_force_enters_reaction),
+		cmocka_unit_test(test_reactions_match_simbody),
 		cmocka_unit_test(test_bad_input_is_rejected),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
