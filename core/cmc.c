@@ -24,13 +24,13 @@
  *      fatigue states (M_A, M_F) with SUNDIALS CVODE (BDF, diagonal
  *      approximate Jacobian), restarted at every window because the
  *      controls step there;
- *   5. at t_f: the joint reactions at every cervical joint (Simbody's
- *      mobilizer reactions with the muscle forces applied along their paths
- *      and the reserves as mobility forces), in ground and in the child
+ *   5. at t_f: the joint reactions at every cervical joint (the bridge's
+ *      Newton-Euler on each joint's subtree, equal to Simbody's mobilizer
+ *      reactions: muscle forces applied along their paths, reserves and
+ *      bushings as the joints' own torques), in ground and in the child
  *      frame.
  * The equations of motion in the master coordinates (M qdd = R f + tau - h)
- * come from the bridge; the reactions use Simbody's own constrained
- * dynamics.  Nothing here reads or writes files; no globals.
+ * come from the bridge.  Nothing here reads or writes files; no globals.
  */
 #include "sim.h"
 
