@@ -777,14 +777,15 @@ struct sim_table *sim_sto_parse(const char *text, size_t len, const char *name, 
 	return t;
 }
 
-/* Read and parse a .sto/.mot file: as sim_sto_parse(), plus SIM_EIO when
- * the file cannot be read. */
-struct sim_table *sim_sto_read(const char *path, char *err)
+/* Read a whole file, check it is text, and parse it with parser in the C
+ * locale; NULL with errno set as the parser sets it. */
+static struct sim_table *read_file(const char *path,
+				   struct sim_table *(*parser)(const char *, size_t, const char *, char *), char *err)
 {
 	if (path == NULL)
 		return fail_null(sim_error(err, SIM_EINVAL, "path: NULL"));
-	char *buf;
-	size_t len;
+	char *buf = NULL;
+	size_t len = 0;
 	int rc = slurp(path, &buf, &len, err);
 	if (rc != 0)
 		return fail_null(rc);
@@ -795,12 +796,19 @@ struct sim_table *sim_sto_read(const char *path, char *err)
 	}
 	struct c_locale loc;
 	c_locale_enter(&loc);
-	struct sim_table *t = sto_parse(buf, len, path, err);
+	struct sim_table *t = parser(buf, len, path, err);
 	int e = errno;
 	c_locale_leave(&loc);
 	free(buf);
 	errno = e;
 	return t;
+}
+
+/* Read and parse a .sto/.mot file: as sim_sto_parse(), plus SIM_EIO when
+ * the file cannot be read. */
+struct sim_table *sim_sto_read(const char *path, char *err)
+{
+	return read_file(path, sto_parse, err);
 }
 
 static bool reserved_header_line(const char *b, const char *e)
@@ -1174,24 +1182,5 @@ fail:
  * -SIM_EINVAL (too large), -SIM_ENOMEM. */
 struct sim_table *sim_trc_read(const char *path, char *err)
 {
-	if (path == NULL)
-		return fail_null(sim_error(err, SIM_EINVAL, "path: NULL"));
-	char *buf;
-	size_t len;
-	int rc = slurp(path, &buf, &len, err);
-	if (rc != 0)
-		return fail_null(rc);
-	rc = check_text(buf, len, path, err);
-	if (rc != 0) {
-		free(buf);
-		return fail_null(rc);
-	}
-	struct c_locale loc;
-	c_locale_enter(&loc);
-	struct sim_table *t = trc_parse(buf, len, path, err);
-	int e = errno;
-	c_locale_leave(&loc);
-	free(buf);
-	errno = e;
-	return t;
+	return read_file(path, trc_parse, err);
 }

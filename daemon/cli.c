@@ -77,3 +77,17 @@ int cli_print_json(json_t *j)
 	json_decref(j);
 	return rc == 0 ? 0 : EXIT_FAILURE;
 }
+
+int cli_output_json(const char *cmd, json_t *j, const char *path)
+{
+	if (path == NULL)
+		return cli_print_json(j);
+	char err[SIM_ERR_LEN];
+	char *text = j ? json_dumps(j, JSON_INDENT(2) | JSON_REAL_PRECISION(12)) : NULL;
+	json_decref(j);
+	if (text == NULL)
+		return cli_fail(cmd, "out of memory building the JSON output");
+	int rc = sim_write_atomic(path, text, strlen(text), err);
+	free(text);
+	return rc == 0 ? 0 : cli_fail(cmd, err);
+}

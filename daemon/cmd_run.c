@@ -72,27 +72,16 @@ static char *slurp(const char *path, size_t max, size_t *len)
 	return b;
 }
 
+/* "a,b,c" of n1 or n2 numbers (cli_parse_list) as a JSON array. */
 static int parse_vec(const char *s, json_t **out, int n1, int n2)
 {
-	char buf[256];
-	if (strlen(s) >= sizeof buf)
+	double v[8];
+	int n = cli_parse_list(s, v, n1) == 0 ? n1 : cli_parse_list(s, v, n2) == 0 ? n2 : 0;
+	if (n == 0)
 		return -1;
-	strcpy(buf, s);
 	json_t *a = json_array();
-	char *save = NULL;
-	for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
-		double v;
-		if (cli_parse_double(t, &v) != 0) {
-			json_decref(a);
-			return -1;
-		}
-		json_array_append_new(a, json_real(v));
-	}
-	int k = (int)json_array_size(a);
-	if (k != n1 && k != n2) {
-		json_decref(a);
-		return -1;
-	}
+	for (int i = 0; i < n; i++)
+		json_array_append_new(a, json_real(v[i]));
 	*out = a;
 	return 0;
 }

@@ -551,15 +551,7 @@ static int cmd_derive_subjects(int argc, char **argv)
 				 "models/subjects.json",
 				 "subjects", arr);
 	sim_model_free(base);
-	if (o.output) {
-		if (json_dump_file(root, o.output, JSON_INDENT(2) | JSON_REAL_PRECISION(12)) != 0) {
-			json_decref(root);
-			return cli_fail("derive-subjects", "cannot write the output file");
-		}
-		json_decref(root);
-		return 0;
-	}
-	return cli_print_json(root);
+	return cli_output_json("derive-subjects", root, o.output);
 }
 
 static json_t *group_json(const struct sim_fatigue_group_fit *g)
@@ -615,15 +607,7 @@ static int cmd_fatigue_table(int argc, char **argv)
 		sim_strength_free(c);
 		subject_ctx_close(&s);
 	}
-	if (o.output) {
-		if (json_dump_file(root, o.output, JSON_INDENT(2) | JSON_REAL_PRECISION(12)) != 0) {
-			json_decref(root);
-			return cli_fail("fatigue-table", "cannot write the output file");
-		}
-		json_decref(root);
-		return 0;
-	}
-	return cli_print_json(root);
+	return cli_output_json("fatigue-table", root, o.output);
 }
 
 /* ---- main ---------------------------------------------------------------- */

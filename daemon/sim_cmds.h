@@ -30,6 +30,8 @@ int cli_parse_list(const char *s, double *out, int n);
 const char *cli_models_dir(void);
 /* Print j indented on stdout and release it; the exit status. */
 int cli_print_json(json_t *j);
+/* The same into path (atomically) when path is not NULL, else on stdout. */
+int cli_output_json(const char *cmd, json_t *j, const char *path);
 
 /* cmd_run.c */
 int htat_cmd_run(int argc, char **argv);
