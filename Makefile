@@ -1,6 +1,7 @@
 # HTAT -- one Makefile for the whole tree.
 #
-#   make            build build/htat-sim
+#   make            build build/htat-sim and build/htatd
+#   make run        start htatd on ./var and print the page's URL
 #   make test       install missing Debian packages, build, run every test;
 #                   ends with the line "N passed, N failed"
 #   make bench      run the benchmarks in bench/
@@ -23,6 +24,10 @@ SIMBODY_CFLAGS := $(filter-out -std=%,$(patsubst -I%,-isystem %,$(shell pkg-conf
 # N_Vector symbols, and the executable must bind to SUNDIALS 6's.
 PKG_LIBS   := -lsundials_cvode -lsundials_nvecserial \
               $(shell pkg-config --libs simbody $(PKGS) 2>/dev/null) -lglpk -lm
+# htatd's own libraries (daemon/ and api/ only)
+HTD_PKGS   := sqlite3 libmicrohttpd xlsxwriter
+HTD_CFLAGS := $(patsubst -I%,-isystem %,$(shell pkg-config --cflags $(HTD_PKGS) 2>/dev/null))
+HTD_LIBS   := $(shell pkg-config --libs $(HTD_PKGS) 2>/dev/null)
 CMOCKA_CFLAGS := $(shell pkg-config --cflags cmocka 2>/dev/null)
 CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null)
 
@@ -42,8 +47,8 @@ endif
 # Where htat-sim looks for models by default ($HTAT_MODELS overrides it):
 # this tree's models/ for development; the installed copy for `make install`.
 MODELS_DIR ?= $(abspath models)
-CPPFLAGS += -Icore -Idaemon -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
-CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS)
+CPPFLAGS += -Icore -Idaemon -Iapi -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
+CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS) $(HTD_CFLAGS)
 CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
 LDFLAGS  += $(LDSAN)
 
@@ -59,17 +64,24 @@ CORE_SRC   := core/sim_err.c core/fileio.c core/muscle.c core/model.c core/osim.
 CORE_CXX   := core/mbs.cpp
 DAEMON_SIM := daemon/htat-sim.c daemon/cli.c daemon/cmd_fatigue.c daemon/cmd_run.c daemon/cmd_activity.c
 
+# htatd: the queue (q_), workers (wk_), daemon glue (htd_) and the API (api_);
+# everything but main() goes into libhtatd.a so that tests link it.
+HTD_SRC    := $(sort $(wildcard daemon/q_*.c daemon/wk_*.c daemon/htd_*.c api/api_*.c))
+HTD_MAIN   := daemon/htatd.c
+SCHEMA_SQL := $(sort $(wildcard schema/[0-9][0-9][0-9]_*.sql))
+
 CORE_OBJ   := $(CORE_SRC:%.c=$(BUILD)/obj/%.o) $(CORE_CXX:%.cpp=$(BUILD)/obj/%.o)
 SIM_OBJ    := $(DAEMON_SIM:%.c=$(BUILD)/obj/%.o)
+HTD_OBJ    := $(HTD_SRC:%.c=$(BUILD)/obj/%.o) $(BUILD)/obj/gen/schema.o
 
 # One cmocka executable per test file; tests/ mirrors the source tree.
-TEST_SRC   := $(wildcard tests/core/test_*.c tests/daemon/test_*.c)
+TEST_SRC   := $(wildcard tests/core/test_*.c tests/daemon/test_*.c tests/api/test_*.c)
 TEST_BIN   := $(TEST_SRC:%.c=$(BUILD)/%)
 BENCH_SRC  := $(wildcard bench/bench_*.c)
 BENCH_BIN  := $(BENCH_SRC:%.c=$(BUILD)/%)
 
-.PHONY: all test check bench deps clean models install debug
-all: $(BUILD)/htat-sim
+.PHONY: all test check bench deps clean models install debug run
+all: $(BUILD)/htat-sim $(BUILD)/htatd
 
 $(BUILD)/libhtatcore.a: $(CORE_OBJ)
 	@echo "  AR      $@"
@@ -78,6 +90,26 @@ $(BUILD)/libhtatcore.a: $(CORE_OBJ)
 $(BUILD)/htat-sim: $(SIM_OBJ) $(BUILD)/libhtatcore.a
 	@echo "  LD      $@"
 	$(Q)$(CXX) $(LDFLAGS) -o $@ $(SIM_OBJ) $(BUILD)/libhtatcore.a $(PKG_LIBS)
+
+$(BUILD)/libhtatd.a: $(HTD_OBJ)
+	@echo "  AR      $@"
+	$(Q)ar rcs $@ $^
+
+$(BUILD)/htatd: $(BUILD)/obj/$(HTD_MAIN:.c=.o) $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a
+	@echo "  LD      $@"
+	$(Q)$(CXX) $(LDFLAGS) -o $@ $(BUILD)/obj/$(HTD_MAIN:.c=.o) $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a \
+		$(HTD_LIBS) $(PKG_LIBS)
+
+# The migrations of schema/ compiled in as strings (scripts/embed-schema.sh).
+$(BUILD)/gen/schema.c: $(SCHEMA_SQL) scripts/embed-schema.sh
+	@mkdir -p $(dir $@)
+	@echo "  GEN     $@"
+	$(Q)sh scripts/embed-schema.sh $(SCHEMA_SQL) >$@.tmp && mv $@.tmp $@
+
+$(BUILD)/obj/gen/schema.o: $(BUILD)/gen/schema.c
+	@mkdir -p $(dir $@)
+	@echo "  CC      $<"
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
 
 $(BUILD)/obj/%.o: %.c
 	@mkdir -p $(dir $@)
@@ -89,11 +121,11 @@ $(BUILD)/obj/%.o: %.cpp
 	@echo "  CXX     $<"
 	$(Q)$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c -o $@ $<
 
-$(BUILD)/tests/%: tests/%.c $(BUILD)/libhtatcore.a
+$(BUILD)/tests/%: tests/%.c $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a
 	@mkdir -p $(dir $@)
 	@echo "  TEST    $<"
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) $(CMOCKA_CFLAGS) -Itests -MF $@.d -o $@.o -c $<
-	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatcore.a $(PKG_LIBS) $(CMOCKA_LIBS)
+	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a $(HTD_LIBS) $(PKG_LIBS) $(CMOCKA_LIBS)
 
 $(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a
 	@mkdir -p $(dir $@)
@@ -110,7 +142,7 @@ test check: deps
 	$(Q)$(MAKE) --no-print-directory test-run
 
 .PHONY: test-run
-test-run: $(BUILD)/htat-sim $(TEST_BIN)
+test-run: $(BUILD)/htat-sim $(BUILD)/htatd $(TEST_BIN)
 	$(Q)sh tests/run.sh $(BUILD)
 
 bench: deps
@@ -136,4 +168,4 @@ install:
 clean:
 	rm -rf $(BUILD) build-debug build-install build-san
 
--include $(CORE_OBJ:.o=.d) $(SIM_OBJ:.o=.d) $(TEST_BIN:=.d) $(BENCH_BIN:=.d)
+-include $(CORE_OBJ:.o=.d) $(SIM_OBJ:.o=.d) $(HTD_OBJ:.o=.d) $(BUILD)/obj/$(HTD_MAIN:.c=.d) $(TEST_BIN:=.d) $(BENCH_BIN:=.d)
