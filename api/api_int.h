@@ -53,4 +53,37 @@ char *api_series_sto(const struct q_series *s, const char *name, size_t *len);
  * [...]}, ...]} (time not repeated among the channels). New reference. */
 json_t *api_series_json(const struct q_series *s);
 
+/* ------------------------------------------------------------------------ */
+/* api_sweep.c -- expanding a sweep into its runs                            */
+/* ------------------------------------------------------------------------ */
+
+/* Expand a sweep request {"base": setup, "vary": {PATH: [v1, v2, ...], ...}}
+ * into a new JSON array of setup objects: the Cartesian product of the
+ * lists, the first key of "vary" varying slowest, each run being a deep
+ * copy of base with every PATH set to its value.  PATH is dotted, with an
+ * optional index: "sex", "hbe.mass_kg", "hbe.com_m[0]", "fatigue".
+ * Unknown keys in the request, a missing or non-object base, an empty
+ * vary, a PATH that is malformed or repeated, a list that is empty, not an
+ * array or has duplicate values, or more than max_runs runs: NULL, the
+ * offending field ("vary.hbe.mass_kg", "vary.hbe.mass_kg[3]", "base",
+ * "vary") in field (fieldlen bytes) and a message in err.  The values
+ * themselves are not validated here: each expanded setup goes through the
+ * setup parser, which names its own fields. */
+json_t *api_sweep_expand(json_t *req, size_t max_runs, char *field, size_t fieldlen, char *err);
+/* The values of the varied paths in one expanded setup, as an object
+ * {PATH: value} (new reference), for the sweep's table. */
+json_t *api_sweep_varied(json_t *req, json_t *setup);
+
+/* ------------------------------------------------------------------------ */
+/* api_static.c -- the files of static/                                      */
+/* ------------------------------------------------------------------------ */
+
+/* Map a decoded URL path ("/", "/index.html", "/js/app.js") onto a regular
+ * file under root: "/" and directories give their index.html.  Rejects
+ * "..", ".", empty or hidden segments, NUL, backslashes and anything that
+ * resolves (realpath) outside root.  0 with *fs_path (free()) and
+ * *content_type (static, e.g. "text/html; charset=utf-8"), -ENOENT when
+ * there is no such file, -EACCES for a path that is refused. */
+int api_static_resolve(const char *root, const char *url_path, char **fs_path, const char **content_type);
+
 #endif
