@@ -32,7 +32,8 @@ CMOCKA_CFLAGS := $(shell pkg-config --cflags cmocka 2>/dev/null)
 CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null)
 
 WARN    := -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes \
-           -Wformat=2 -Wwrite-strings -Wpointer-arith -Wno-format-nonliteral
+           -Wformat=2 -Wwrite-strings -Wpointer-arith -Wno-format-nonliteral \
+           -Wno-format-truncation
 CXXWARN := -Wall -Wextra -Wno-unused-parameter
 ifeq ($(CI),true)
 WARN    += -Werror
@@ -47,7 +48,8 @@ endif
 # Where htat-sim looks for models by default ($HTAT_MODELS overrides it):
 # this tree's models/ for development; the installed copy for `make install`.
 MODELS_DIR ?= $(abspath models)
-CPPFLAGS += -Icore -Idaemon -Iapi -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -D_GNU_SOURCE
+STATIC_DIR ?= $(abspath static)
+CPPFLAGS += -Icore -Idaemon -Iapi -DHTAT_MODELS_DIR='"$(MODELS_DIR)"' -DHTAT_STATIC_DIR='"$(STATIC_DIR)"' -D_GNU_SOURCE
 CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS) $(HTD_CFLAGS)
 CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
 LDFLAGS  += $(LDSAN)

@@ -11,9 +11,123 @@
 #include <stddef.h>
 #include <jansson.h>
 
+#include "api.h"
 #include "q.h"
 
 #define API_ERR_LEN 256
+#define API_MAX_BODY (1u << 20)  /* bytes: larger bodies get 413 */
+#define API_MAX_BATCH 10000      /* runs per batch or sweep */
+#define API_MAX_SSE 64           /* event-stream watchers at once */
+#define API_MAX_SERIES_SHEETS 100 /* XLSX: sheets of series per export */
+
+/* ------------------------------------------------------------------------ */
+/* api_http.c -- the server, the router and the shape of every reply         */
+/* ------------------------------------------------------------------------ */
+
+struct MHD_Connection;
+struct MHD_Daemon;
+struct api_sse;
+
+#define API_NBUCKETS 12
+
+struct api_server {
+	struct MHD_Daemon *d;      /* libmicrohttpd, epoll, no threads of its own */
+	struct q_db *q;            /* htatd's connection (not owned) */
+	struct api_hooks h;        /* the daemon's side */
+	struct api_config cfg;     /* strings owned (duplicated) */
+	int port;                  /* bound port */
+	int draining;              /* 1: submissions get 503 */
+	struct api_sse *sse;       /* event-stream watchers (a list) */
+	int nsse;                  /* how many */
+	int64_t last_keepalive_ms; /* last ": keepalive" sent to watchers */
+	uint64_t http_count[600];  /* replies by status code */
+	struct {
+		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
+		double sum;                       /* seconds */
+		uint64_t n;
+	} dur[3]; /* by final state: done, failed, canceled */
+};
+
+/* One request, from its first byte to its reply. */
+struct api_req {
+	struct api_server *s;
+	struct MHD_Connection *c;
+	const char *method; /* "GET", ...; HEAD is routed as GET */
+	const char *url;    /* the path, decoded */
+	char *body;         /* the request body (NUL-terminated), NULL if none */
+	size_t len, cap;
+	int too_big;        /* the body passed API_MAX_BODY */
+	int64_t id;         /* the {id} of the route, 0 if none */
+	struct api_sse *sse; /* set when this request became an event stream */
+	int replied;        /* a reply has been queued */
+};
+
+/* Upper bounds (s) of the run-duration histogram's buckets. */
+extern const double api__buckets[API_NBUCKETS];
+
+/* Reply with a JSON body (stolen; NULL = no body) and an ETag (may be NULL). */
+int api_reply_json(struct api_req *r, int status, json_t *body, const char *etag);
+/* Reply with bytes (taken over and freed by the server) of a content type;
+ * disposition (may be NULL) becomes a Content-Disposition attachment name. */
+int api_reply_bytes(struct api_req *r, int status, const char *type, char *data, size_t len,
+		    const char *filename);
+/* Reply application/problem+json: status, title from the status, detail
+ * from fmt, and errors [{field, message}] when field is not NULL. */
+int api_problem(struct api_req *r, int status, const char *field, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+/* 304 when the request's If-None-Match holds etag: returns 1 after
+ * replying; 0 when the caller must reply itself. */
+int api_not_modified(struct api_req *r, const char *etag, int *rv);
+/* A query parameter (decoded), or NULL. */
+const char *api_query(struct api_req *r, const char *name);
+/* 0 when every query parameter is in allowed (NULL-terminated); else a 400
+ * naming the first other one has been sent and -1 is returned with *rv set. */
+int api_query_only(struct api_req *r, const char *const *allowed, int *rv);
+/* Parse the JSON body of a POST: 0 and *out; or -1 after replying 415 (not
+ * application/json), 400 (empty or malformed, with line and column) or
+ * 413, with *rv set. */
+int api_body_json(struct api_req *r, json_t **out, int *rv);
+/* A request header, or NULL. */
+const char *api_header(struct api_req *r, const char *name);
+/* Milliseconds since the epoch. */
+int64_t api_now_ms(void);
+/* 201 Created (200 with Idempotent-Replayed: true when replayed) with a
+ * Location and a JSON text body (taken over). */
+int api__reply_created(struct api_req *r, const char *location, char *json_text, size_t len, int replayed);
+/* Map a q_* error to a reply (404 for Q_ENOTFOUND, 409 Q_ESTATE, 503 for
+ * Q_EFULL/Q_EREADONLY, 500 otherwise). */
+int api_q_error(struct api_req *r, int code, const char *err);
+
+/* ------------------------------------------------------------------------ */
+/* api_sims.c, api_misc.c -- the handlers of the route table                 */
+/* ------------------------------------------------------------------------ */
+
+int api_sims_post(struct api_req *r);
+int api_sims_list(struct api_req *r);
+int api_sim_get(struct api_req *r);
+int api_sim_delete(struct api_req *r);
+int api_sim_cancel(struct api_req *r);
+int api_sim_retry(struct api_req *r);
+int api_sim_series(struct api_req *r);
+int api_sim_series_csv(struct api_req *r);
+int api_sim_series_sto(struct api_req *r);
+int api_sweeps_post(struct api_req *r);
+int api_sweep_get(struct api_req *r);
+int api_export_csv_get(struct api_req *r);
+int api_export_xlsx_get(struct api_req *r);
+int api_options_get(struct api_req *r);
+int api_healthz_get(struct api_req *r);
+int api_metrics_get(struct api_req *r);
+int api_events_get(struct api_req *r);
+int api_static_get(struct api_req *r);
+int api_vendor_get(struct api_req *r);
+
+/* api_misc.c: event streams */
+/* Push pending changes to every watcher (called by api_changed and on the
+ * keep-alive timer). */
+void api__sse_wake(struct api_server *s);
+/* Free every watcher's state (the connections close with the daemon). */
+void api__sse_free_all(struct api_server *s);
 
 /* ------------------------------------------------------------------------ */
 /* api_export.c -- CSV, XLSX and OpenSim storage files                       */

@@ -1,7 +1,8 @@
 #!/bin/sh
 # run.sh -- run every test of HTAT and print one summary line.
 #
-# Each C test binary (cmocka, TAP output) and each shell test (tests/daemon/*.sh,
+# Each C test binary (cmocka, TAP output) and each shell test (tests/daemon/*.sh
+# and tests/api/*.sh,
 # which print TAP "ok"/"not ok" lines themselves) runs in its own process with
 # a time limit; its output is shown only when something in it failed.
 # The last line is "N passed, N failed"; the exit status is 0 only when
@@ -46,7 +47,7 @@ run_one() {
 for t in $(find "$BUILD/tests" -type f -perm -u+x -name 'test_*' 2>/dev/null | sort); do
 	run_one "${t#"$BUILD"/}" "$t"
 done
-for t in tests/daemon/*.sh; do
+for t in tests/daemon/*.sh tests/api/*.sh; do
 	[ -f "$t" ] || continue
 	run_one "$t" sh "$t"
 done

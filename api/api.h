@@ -1,0 +1,69 @@
+/*
+ * api.h -- HTAT's HTTP/JSON API, version 1 (DESIGN.md §5), on libmicrohttpd.
+ *
+ * The server runs in htatd's thread: api_fd() is an epoll descriptor for
+ * the daemon's poll loop and api_run() does the work that is ready, so every
+ * handler shares htatd's one database connection.  The API reads and writes
+ * the queue through q.h; what only the daemon knows (setup checks, the
+ * options, the workers) it reaches through struct api_hooks.
+ */
+#ifndef HTAT_API_H
+#define HTAT_API_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <jansson.h>
+
+#include "q.h"
+
+struct api_hooks {
+	void *ud; /* passed to every hook */
+	/* Check one setup: 0 with *canonical (free()) and the hash of it, or
+	 * -1 with the setup's offending field and a message. */
+	int (*check)(void *ud, json_t *setup, char **canonical, char hash[17], char *field, size_t fieldlen,
+		     char *err);
+	/* The body of GET /api/v1/options (new reference). */
+	json_t *(*options)(void *ud);
+	/* Runs were queued: the scheduler may start some. */
+	void (*queued)(void *ud);
+	/* A cancel was asked for a running run: signal its worker. */
+	void (*cancel)(void *ud, int64_t id);
+	/* Extra lines for GET /metrics (Prometheus text, malloc'd) and the
+	 * "workers" object of /healthz; may be NULL. */
+	char *(*metrics)(void *ud);
+	json_t *(*health)(void *ud);
+};
+
+struct api_config {
+	const char *addr;       /* numeric address to listen on */
+	int port;               /* 0 = any free port */
+	const char *token;      /* bearer token, NULL = none (loopback only) */
+	const char *static_dir; /* static/ */
+	const char *vendor_dir; /* directory of chart.js (libjs-chart.js) */
+	const char *version;    /* htatd's version for /healthz */
+	int max_attempts;       /* given to new runs */
+};
+
+struct api_server; /* opaque: api_http.c */
+
+/* Bind and start serving.  NULL with err on failure (address in use, ...). */
+struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const struct api_hooks *hooks,
+			     char *err);
+/* Stop serving and free; NULL is a no-op. */
+void api_stop(struct api_server *s);
+/* The port bound (the one chosen when cfg->port was 0). */
+int api_port(const struct api_server *s);
+/* The descriptor to poll for input, and how long the loop may sleep
+ * before api_run must be called anyway (-1 = no limit). */
+int api_fd(const struct api_server *s);
+int api_timeout_ms(const struct api_server *s);
+/* Serve what is ready (never blocks). */
+void api_run(struct api_server *s);
+/* Something in the queue changed: wake event-stream watchers. */
+void api_changed(struct api_server *s);
+/* Draining (htatd is stopping): submissions get 503. */
+void api_set_draining(struct api_server *s, int draining);
+/* A run finished after seconds (for the /metrics histogram). */
+void api_observe_run(struct api_server *s, const char *state, double seconds);
+
+#endif

@@ -1,0 +1,614 @@
+/*
+ * api_http.c -- the HTTP server of htatd's API: libmicrohttpd in htatd's
+ * own thread (epoll, no internal threads), the route table, the bearer
+ * token, request bodies, and the one shape of every reply (JSON, bytes,
+ * application/problem+json, 304).
+ *
+ * Handlers live in api_sims.c and api_misc.c; nothing here knows what a
+ * simulation is.  This file must not block: a request is answered from
+ * what the database holds now.
+ */
+#include <arpa/inet.h>
+#include <errno.h>
+#include <microhttpd.h>
+#include <netinet/in.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "api_int.h"
+#include "htd.h"
+
+typedef int (*api_handler)(struct api_req *r);
+
+struct api_route {
+	const char *method;  /* GET, POST, DELETE */
+	const char *pattern; /* "/api/v1/simulations/{id}/cancel" */
+	api_handler fn;
+};
+
+/* Every route of version 1 (DESIGN.md §5); anything else under /api/ is
+ * 404, anything else at all is a static file. */
+static const struct api_route routes[] = {
+	{"GET", "/healthz", api_healthz_get},
+	{"GET", "/metrics", api_metrics_get},
+	{"GET", "/api/v1/options", api_options_get},
+	{"GET", "/api/v1/events", api_events_get},
+	{"GET", "/api/v1/simulations", api_sims_list},
+	{"POST", "/api/v1/simulations", api_sims_post},
+	{"GET", "/api/v1/simulations/{id}", api_sim_get},
+	{"DELETE", "/api/v1/simulations/{id}", api_sim_delete},
+	{"POST", "/api/v1/simulations/{id}/cancel", api_sim_cancel},
+	{"POST", "/api/v1/simulations/{id}/retry", api_sim_retry},
+	{"GET", "/api/v1/simulations/{id}/series", api_sim_series},
+	{"GET", "/api/v1/simulations/{id}/series.csv", api_sim_series_csv},
+	{"GET", "/api/v1/simulations/{id}/series.sto", api_sim_series_sto},
+	{"POST", "/api/v1/sweeps", api_sweeps_post},
+	{"GET", "/api/v1/sweeps/{id}", api_sweep_get},
+	{"GET", "/api/v1/batches/{id}", api_sweep_get},
+	{"GET", "/api/v1/export.csv", api_export_csv_get},
+	{"GET", "/api/v1/export.xlsx", api_export_xlsx_get},
+	{"GET", "/static/vendor/chart.js", api_vendor_get},
+};
+
+/* Milliseconds since the epoch. */
+int64_t api_now_ms(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
+}
+
+static const char *status_title(int status)
+{
+	switch (status) {
+	case 400:
+		return "Bad Request";
+	case 401:
+		return "Unauthorized";
+	case 404:
+		return "Not Found";
+	case 405:
+		return "Method Not Allowed";
+	case 408:
+		return "Request Timeout";
+	case 409:
+		return "Conflict";
+	case 413:
+		return "Content Too Large";
+	case 414:
+		return "URI Too Long";
+	case 415:
+		return "Unsupported Media Type";
+	case 422:
+		return "Unprocessable Content";
+	case 431:
+		return "Request Header Fields Too Large";
+	case 500:
+		return "Internal Server Error";
+	case 503:
+		return "Service Unavailable";
+	default:
+		return "Error";
+	}
+}
+
+static int queue(struct api_req *r, int status, struct MHD_Response *resp)
+{
+	if (status >= 100 && status < 600)
+		r->s->http_count[status]++;
+	r->replied = 1;
+	MHD_add_response_header(resp, "X-Content-Type-Options", "nosniff");
+	enum MHD_Result rv = MHD_queue_response(r->c, (unsigned)status, resp);
+	MHD_destroy_response(resp);
+	return rv == MHD_YES ? 0 : -1;
+}
+
+/* Reply with bytes that the server frees once they are sent. */
+int api_reply_bytes(struct api_req *r, int status, const char *type, char *data, size_t len, const char *filename)
+{
+	struct MHD_Response *resp = MHD_create_response_from_buffer(len, data, MHD_RESPMEM_MUST_FREE);
+	if (!resp) {
+		free(data);
+		return -1;
+	}
+	MHD_add_response_header(resp, "Content-Type", type);
+	if (filename) {
+		char cd[256];
+		snprintf(cd, sizeof cd, "attachment; filename=\"%s\"", filename);
+		MHD_add_response_header(resp, "Content-Disposition", cd);
+	}
+	MHD_add_response_header(resp, "Cache-Control", "no-cache");
+	return queue(r, status, resp);
+}
+
+/* 201 with a Location (or 200 when an Idempotency-Key replays it). */
+int api__reply_created(struct api_req *r, const char *location, char *text, size_t len, int replayed)
+{
+	struct MHD_Response *resp = MHD_create_response_from_buffer(len, text, MHD_RESPMEM_MUST_FREE);
+	if (!resp) {
+		free(text);
+		return -1;
+	}
+	MHD_add_response_header(resp, "Content-Type", "application/json");
+	MHD_add_response_header(resp, "Location", location);
+	MHD_add_response_header(resp, "Cache-Control", "no-store");
+	if (replayed)
+		MHD_add_response_header(resp, "Idempotent-Replayed", "true");
+	return queue(r, replayed ? 200 : 201, resp);
+}
+
+/* Reply with JSON (body stolen, may be NULL for none) and an ETag. */
+int api_reply_json(struct api_req *r, int status, json_t *body, const char *etag)
+{
+	char *text = body ? json_dumps(body, JSON_COMPACT | JSON_REAL_PRECISION(12)) : NULL;
+	json_decref(body);
+	size_t len = text ? strlen(text) : 0;
+	struct MHD_Response *resp;
+	if (text) {
+		text = htd_xrealloc(text, len + 2);
+		text[len++] = '\n';
+		text[len] = '\0';
+		resp = MHD_create_response_from_buffer(len, text, MHD_RESPMEM_MUST_FREE);
+	} else {
+		resp = MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
+	}
+	if (!resp) {
+		free(text);
+		return -1;
+	}
+	if (text)
+		MHD_add_response_header(resp, "Content-Type", "application/json");
+	if (etag)
+		MHD_add_response_header(resp, "ETag", etag);
+	MHD_add_response_header(resp, "Cache-Control", "no-cache");
+	return queue(r, status, resp);
+}
+
+/* Reply with an RFC 9457 problem: {type, title, status, detail, instance,
+ * errors: [{field, message}]}. */
+static int problem(struct api_req *r, int status, const char *field, const char *allow, const char *detail);
+
+int api_problem(struct api_req *r, int status, const char *field, const char *fmt, ...)
+{
+	char detail[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(detail, sizeof detail, fmt, ap);
+	va_end(ap);
+	return problem(r, status, field, NULL, detail);
+}
+
+static int problem(struct api_req *r, int status, const char *field, const char *allow, const char *detail)
+{
+	json_t *p = json_pack("{s:s, s:s, s:i, s:s, s:s}", "type", "about:blank", "title", status_title(status),
+			      "status", status, "detail", detail, "instance", r->url ? r->url : "");
+	if (!p) /* the detail held invalid UTF-8: say it without echoing it */
+		p = json_pack("{s:s, s:s, s:i, s:s}", "type", "about:blank", "title", status_title(status), "status",
+			      status, "detail", "the request holds text that is not valid UTF-8");
+	if (field) {
+		json_t *e = json_pack("[{s:s, s:s}]", "field", field, "message", detail);
+		json_object_set_new(p, "errors", e ? e : json_array());
+	}
+	char *text = json_dumps(p, JSON_COMPACT);
+	json_decref(p);
+	size_t len = strlen(text);
+	struct MHD_Response *resp = MHD_create_response_from_buffer(len, text, MHD_RESPMEM_MUST_FREE);
+	if (!resp) {
+		free(text);
+		return -1;
+	}
+	MHD_add_response_header(resp, "Content-Type", "application/problem+json");
+	MHD_add_response_header(resp, "Cache-Control", "no-store");
+	if (status == 401)
+		MHD_add_response_header(resp, "WWW-Authenticate", "Bearer realm=\"htatd\"");
+	if (allow)
+		MHD_add_response_header(resp, "Allow", allow);
+	return queue(r, status, resp);
+}
+
+/* 304 when If-None-Match names etag (or is "*"). */
+int api_not_modified(struct api_req *r, const char *etag, int *rv)
+{
+	const char *inm = api_header(r, "If-None-Match");
+	if (!inm || !etag)
+		return 0;
+	if (strcmp(inm, "*") != 0) {
+		/* a list of tags: look for ours as a whole entry (W/ ignored) */
+		const char *p = inm;
+		size_t el = strlen(etag);
+		int found = 0;
+		while ((p = strstr(p, etag)) != NULL) {
+			char after = p[el];
+			if (after == '\0' || after == ',' || after == ' ') {
+				found = 1;
+				break;
+			}
+			p += el;
+		}
+		if (!found)
+			return 0;
+	}
+	struct MHD_Response *resp = MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
+	MHD_add_response_header(resp, "ETag", etag);
+	*rv = queue(r, 304, resp);
+	return 1;
+}
+
+/* A request header, or NULL. */
+const char *api_header(struct api_req *r, const char *name)
+{
+	return MHD_lookup_connection_value(r->c, MHD_HEADER_KIND, name);
+}
+
+/* A query parameter, or NULL. */
+const char *api_query(struct api_req *r, const char *name)
+{
+	return MHD_lookup_connection_value(r->c, MHD_GET_ARGUMENT_KIND, name);
+}
+
+struct query_check {
+	const char *const *allowed;
+	const char *bad; /* the first parameter not allowed */
+};
+
+static enum MHD_Result check_arg(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+	(void)kind;
+	(void)value;
+	struct query_check *qc = cls;
+	for (const char *const *a = qc->allowed; *a; a++)
+		if (strcmp(*a, key) == 0)
+			return MHD_YES;
+	qc->bad = key;
+	return MHD_NO;
+}
+
+/* Refuse query parameters the route does not know. */
+int api_query_only(struct api_req *r, const char *const *allowed, int *rv)
+{
+	struct query_check qc = {allowed, NULL};
+	MHD_get_connection_values(r->c, MHD_GET_ARGUMENT_KIND, check_arg, &qc);
+	if (!qc.bad)
+		return 0;
+	char list[256] = "";
+	for (const char *const *a = allowed; *a; a++) {
+		if (*list)
+			strncat(list, ", ", sizeof list - strlen(list) - 1);
+		strncat(list, *a, sizeof list - strlen(list) - 1);
+	}
+	*rv = api_problem(r, 400, qc.bad, "unknown query parameter '%.64s' (this route takes: %s)", qc.bad,
+			  *list ? list : "none");
+	return -1;
+}
+
+/* The JSON body of a POST, or a 4xx reply. */
+int api_body_json(struct api_req *r, json_t **out, int *rv)
+{
+	if (r->too_big) {
+		*rv = api_problem(r, 413, NULL, "the request body is larger than %u bytes", API_MAX_BODY);
+		return -1;
+	}
+	const char *ct = api_header(r, "Content-Type");
+	if (!ct || strncasecmp(ct, "application/json", 16) != 0 || (ct[16] != '\0' && ct[16] != ';' && ct[16] != ' ')) {
+		*rv = api_problem(r, 415, NULL, "the body must be application/json (got %.64s)", ct ? ct : "none");
+		return -1;
+	}
+	if (!r->body || r->len == 0) {
+		*rv = api_problem(r, 400, "", "the request has no body: a JSON object is expected");
+		return -1;
+	}
+	json_error_t je;
+	json_t *j = json_loadb(r->body, r->len, JSON_REJECT_DUPLICATES, &je);
+	if (!j) {
+		*rv = api_problem(r, 400, "", "malformed JSON at line %d, column %d: %s", je.line, je.column, je.text);
+		return -1;
+	}
+	if (!json_is_object(j)) {
+		json_decref(j);
+		*rv = api_problem(r, 400, "", "the body must be a JSON object");
+		return -1;
+	}
+	*out = j;
+	return 0;
+}
+
+/* Map a queue error onto a reply. */
+int api_q_error(struct api_req *r, int code, const char *err)
+{
+	switch (code) {
+	case Q_ENOTFOUND:
+		return api_problem(r, 404, NULL, "%s", err && *err ? err : "no such run");
+	case Q_ESTATE:
+		return api_problem(r, 409, "state", "%s", err && *err ? err : q_strerror(code));
+	case Q_EFULL:
+	case Q_EREADONLY:
+		htd_log_error("%s: %s: %s", __func__, q_errname(code), err ? err : "");
+		return api_problem(r, 503, NULL, "storage unavailable: %s", q_strerror(code));
+	default:
+		htd_log_error("%s: %s: %s", __func__, q_errname(code), err ? err : "");
+		return api_problem(r, 500, NULL, "internal error: %s", q_strerror(code));
+	}
+}
+
+/* Match path against pattern: 1 on a match (with {id} parsed), else 0. */
+static int match(const char *pattern, const char *path, int64_t *id)
+{
+	while (*pattern) {
+		if (strncmp(pattern, "{id}", 4) == 0) {
+			int64_t v = 0;
+			int n = 0;
+			while (*path >= '0' && *path <= '9') {
+				if (v > (INT64_C(1) << 53) / 10)
+					return 0;
+				v = v * 10 + (*path++ - '0');
+				n++;
+			}
+			if (n == 0 || v <= 0)
+				return 0;
+			*id = v;
+			pattern += 4;
+			continue;
+		}
+		if (*pattern++ != *path++)
+			return 0;
+	}
+	return *path == '\0';
+}
+
+static int token_ok(struct api_req *r)
+{
+	const char *tok = r->s->cfg.token;
+	if (!tok)
+		return 1;
+	const char *h = api_header(r, "Authorization");
+	if (!h || strncasecmp(h, "Bearer ", 7) != 0)
+		return 0;
+	h += 7;
+	size_t a = strlen(h), b = strlen(tok);
+	unsigned diff = (unsigned)(a ^ b);
+	for (size_t i = 0; i < b; i++)
+		diff |= (unsigned char)tok[i] ^ (unsigned char)(i < a ? h[i] : 0);
+	return diff == 0;
+}
+
+static int dispatch(struct api_req *r)
+{
+	const char *method = strcmp(r->method, "HEAD") == 0 ? "GET" : r->method;
+	if (strcmp(r->url, "/healthz") != 0 && !token_ok(r))
+		return api_problem(r, 401, NULL, "a valid bearer token is required (Authorization: Bearer ...)");
+	char allow[64] = "";
+	int path_known = 0;
+	for (size_t i = 0; i < sizeof routes / sizeof routes[0]; i++) {
+		int64_t id = 0;
+		if (!match(routes[i].pattern, r->url, &id))
+			continue;
+		path_known = 1;
+		if (strcmp(routes[i].method, method) == 0) {
+			r->id = id;
+			return routes[i].fn(r);
+		}
+		if (!strstr(allow, routes[i].method)) {
+			if (*allow)
+				strcat(allow, ", ");
+			strcat(allow, routes[i].method);
+		}
+	}
+	if (path_known) {
+		char detail[160];
+		snprintf(detail, sizeof detail, "%.16s is not allowed here (allowed: %s)", r->method, allow);
+		return problem(r, 405, NULL, allow, detail);
+	}
+	if (strncmp(r->url, "/api/", 5) == 0 || strcmp(r->url, "/api") == 0)
+		return api_problem(r, 404, NULL, "no such resource: %.200s", r->url);
+	if (strcmp(method, "GET") != 0)
+		return api_problem(r, 405, NULL, "%s is not allowed on static files (allowed: GET)", r->method);
+	return api_static_get(r);
+}
+
+static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url, const char *method,
+				  const char *version, const char *upload, size_t *upload_size, void **con_cls)
+{
+	(void)version;
+	struct api_server *s = cls;
+	struct api_req *r = *con_cls;
+	if (!r) {
+		r = htd_xcalloc(1, sizeof *r);
+		r->s = s;
+		r->c = c;
+		r->method = method;
+		r->url = url;
+		*con_cls = r;
+		const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length");
+		if (cl && strtoull(cl, NULL, 10) > API_MAX_BODY) {
+			/* refuse before reading a byte of it */
+			r->too_big = 1;
+			return api_problem(r, 413, NULL, "the request body is larger than %u bytes", API_MAX_BODY) == 0
+				       ? MHD_YES
+				       : MHD_NO;
+		}
+		return MHD_YES;
+	}
+	if (*upload_size) {
+		if (!r->too_big) {
+			if (r->len + *upload_size > API_MAX_BODY) {
+				r->too_big = 1;
+				free(r->body);
+				r->body = NULL;
+				r->len = r->cap = 0;
+			} else {
+				if (r->len + *upload_size + 1 > r->cap) {
+					r->cap = (r->len + *upload_size + 1) * 2;
+					r->body = htd_xrealloc(r->body, r->cap);
+				}
+				memcpy(r->body + r->len, upload, *upload_size);
+				r->len += *upload_size;
+				r->body[r->len] = '\0';
+			}
+		}
+		*upload_size = 0;
+		return MHD_YES;
+	}
+	if (r->replied)
+		return MHD_YES;
+	return dispatch(r) == 0 ? MHD_YES : MHD_NO;
+}
+
+static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, enum MHD_RequestTerminationCode toe)
+{
+	(void)cls;
+	(void)c;
+	(void)toe;
+	struct api_req *r = *con_cls;
+	if (!r)
+		return;
+	free(r->body);
+	free(r);
+	*con_cls = NULL;
+}
+
+static void mhd_log(void *cls, const char *fmt, va_list ap)
+{
+	(void)cls;
+	char msg[512];
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	size_t n = strlen(msg);
+	while (n && (msg[n - 1] == '\n' || msg[n - 1] == '\r'))
+		msg[--n] = '\0';
+	htd_log_warn("http: %s", msg);
+}
+
+static char *dup_or_null(const char *s)
+{
+	return s ? htd_xstrdup(s) : NULL;
+}
+
+/* Bind and start the server in htatd's thread. */
+struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const struct api_hooks *hooks, char *err)
+{
+	struct api_server *s = htd_xcalloc(1, sizeof *s);
+	s->q = q;
+	s->h = *hooks;
+	s->cfg = *cfg;
+	s->cfg.addr = dup_or_null(cfg->addr);
+	s->cfg.token = dup_or_null(cfg->token);
+	s->cfg.static_dir = dup_or_null(cfg->static_dir);
+	s->cfg.vendor_dir = dup_or_null(cfg->vendor_dir);
+	s->cfg.version = dup_or_null(cfg->version);
+	s->last_keepalive_ms = api_now_ms();
+
+	struct sockaddr_storage ss;
+	memset(&ss, 0, sizeof ss);
+	unsigned flags = MHD_USE_EPOLL | MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
+	struct sockaddr_in *v4 = (struct sockaddr_in *)&ss;
+	struct sockaddr_in6 *v6 = (struct sockaddr_in6 *)&ss;
+	if (inet_pton(AF_INET, cfg->addr, &v4->sin_addr) == 1) {
+		v4->sin_family = AF_INET;
+		v4->sin_port = htons((uint16_t)cfg->port);
+	} else if (inet_pton(AF_INET6, cfg->addr, &v6->sin6_addr) == 1) {
+		v6->sin6_family = AF_INET6;
+		v6->sin6_port = htons((uint16_t)cfg->port);
+		flags |= MHD_USE_IPv6;
+	} else {
+		snprintf(err, HTD_ERR_LEN, "listen: '%s' is not a numeric address", cfg->addr);
+		api_stop(s);
+		return NULL;
+	}
+	s->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, s, MHD_OPTION_EXTERNAL_LOGGER,
+				mhd_log, s, MHD_OPTION_SOCK_ADDR, &ss,
+				MHD_OPTION_NOTIFY_COMPLETED, on_completed, s, MHD_OPTION_CONNECTION_LIMIT, 512u,
+				MHD_OPTION_PER_IP_CONNECTION_LIMIT, 256u, MHD_OPTION_CONNECTION_TIMEOUT, 30u,
+				MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)64 * 1024, MHD_OPTION_LISTEN_BACKLOG_SIZE, 256u,
+				MHD_OPTION_END);
+	if (!s->d) {
+		snprintf(err, HTD_ERR_LEN, "cannot listen on %s:%d: %s", cfg->addr, cfg->port,
+			 errno ? strerror(errno) : "libmicrohttpd failed to start");
+		api_stop(s);
+		return NULL;
+	}
+	const union MHD_DaemonInfo *bi = MHD_get_daemon_info(s->d, MHD_DAEMON_INFO_BIND_PORT);
+	s->port = bi ? bi->port : cfg->port;
+	return s;
+}
+
+/* Stop the server and free it. */
+void api_stop(struct api_server *s)
+{
+	if (!s)
+		return;
+	if (s->d) {
+		api__sse_free_all(s);
+		MHD_stop_daemon(s->d);
+	}
+	free((char *)s->cfg.addr);
+	free((char *)s->cfg.token);
+	free((char *)s->cfg.static_dir);
+	free((char *)s->cfg.vendor_dir);
+	free((char *)s->cfg.version);
+	free(s);
+}
+
+int api_port(const struct api_server *s)
+{
+	return s->port;
+}
+
+/* The epoll descriptor of the server, for htatd's poll(). */
+int api_fd(const struct api_server *s)
+{
+	const union MHD_DaemonInfo *i = MHD_get_daemon_info(s->d, MHD_DAEMON_INFO_EPOLL_FD);
+	return i ? i->epoll_fd : -1;
+}
+
+/* How long htatd may sleep before api_run (ms, -1 = no limit). */
+int api_timeout_ms(const struct api_server *s)
+{
+	MHD_UNSIGNED_LONG_LONG t;
+	int keep = s->nsse ? 15000 : -1;
+	if (MHD_get_timeout(s->d, &t) == MHD_YES) {
+		int ms = t > 60000 ? 60000 : (int)t;
+		return keep >= 0 && keep < ms ? keep : ms;
+	}
+	return keep;
+}
+
+/* Serve whatever is ready, and keep event streams alive. */
+void api_run(struct api_server *s)
+{
+	MHD_run(s->d);
+	if (s->nsse && api_now_ms() - s->last_keepalive_ms >= 15000) {
+		s->last_keepalive_ms = api_now_ms();
+		api__sse_wake(s);
+		MHD_run(s->d);
+	}
+}
+
+/* The queue changed: push it to event-stream watchers. */
+void api_changed(struct api_server *s)
+{
+	if (s->nsse) {
+		api__sse_wake(s);
+		MHD_run(s->d);
+	}
+}
+
+void api_set_draining(struct api_server *s, int draining)
+{
+	s->draining = draining;
+}
+
+const double api__buckets[API_NBUCKETS] = {0.5, 1, 2, 5, 10, 20, 30, 60, 120, 300, 600, 1800};
+
+/* Count a finished run in the duration histogram of its state. */
+void api_observe_run(struct api_server *s, const char *state, double seconds)
+{
+	int k = strcmp(state, "done") == 0 ? 0 : strcmp(state, "failed") == 0 ? 1 : 2;
+	for (int i = 0; i < API_NBUCKETS; i++)
+		if (seconds <= api__buckets[i])
+			s->dur[k].bucket[i]++;
+	s->dur[k].bucket[API_NBUCKETS]++;
+	s->dur[k].sum += seconds;
+	s->dur[k].n++;
+}

@@ -1,0 +1,813 @@
+/*
+ * api_sims.c -- the simulation resources of API v1: submitting one run, a
+ * batch or a sweep; listing, showing, canceling, retrying and deleting
+ * runs; a run's series (JSON, CSV, OpenSim .sto); and the CSV and XLSX
+ * exports of many runs.
+ *
+ * Setups are checked by the daemon's hook (core's parser) before anything
+ * is stored; what was accepted is in the database when 201 goes out.
+ * Nothing here signals a process: a cancel of a running run goes to the
+ * daemon through its hook.
+ */
+#include <errno.h>
+#include <inttypes.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "api_int.h"
+#include "htd.h"
+#include "sim.h"
+
+#define MAX_PRIORITY 9
+#define DEFAULT_PRIORITY 5
+
+/* One checked setup, ready for q_submit. */
+struct checked {
+	char *canonical;
+	char hash[17];
+	char *label;
+};
+
+static void checked_free(struct checked *c, size_t n)
+{
+	for (size_t i = 0; c && i < n; i++) {
+		free(c[i].canonical);
+		free(c[i].label);
+	}
+	free(c);
+}
+
+/* Check setup (prefix names where it sits, e.g. "simulations[3]."). */
+static int check_one(struct api_req *r, json_t *setup, const char *prefix, struct checked *out, int *rv)
+{
+	char field[128] = "", err[API_ERR_LEN] = "";
+	if (!json_is_object(setup)) {
+		char f[160];
+		snprintf(f, sizeof f, "%.*s", (int)(strlen(prefix) ? strlen(prefix) - 1 : 0), prefix);
+		*rv = api_problem(r, 400, f, "%s: must be a setup object", *f ? f : "body");
+		return -1;
+	}
+	if (r->s->h.check(r->s->h.ud, setup, &out->canonical, out->hash, field, sizeof field, err) != 0) {
+		char f[200];
+		snprintf(f, sizeof f, "%s%s", prefix, field);
+		if (!*field && *prefix)
+			f[strlen(f) - 1] = '\0';
+		*rv = api_problem(r, 400, f, "%s%s", prefix, err);
+		return -1;
+	}
+	json_t *l = json_object_get(setup, "label");
+	out->label = htd_xstrdup(json_is_string(l) ? json_string_value(l) : "");
+	return 0;
+}
+
+static int parse_priority(struct api_req *r, json_t *body, int *prio, int *rv)
+{
+	json_t *p = json_object_get(body, "priority");
+	*prio = DEFAULT_PRIORITY;
+	if (!p)
+		return 0;
+	if (!json_is_integer(p) || json_integer_value(p) < 0 || json_integer_value(p) > MAX_PRIORITY) {
+		*rv = api_problem(r, 400, "priority", "priority: must be an integer from 0 to %d (higher runs first)",
+				  MAX_PRIORITY);
+		return -1;
+	}
+	*prio = (int)json_integer_value(p);
+	json_object_del(body, "priority");
+	return 0;
+}
+
+/* Store the checked runs (batch kind NULL = a single run) with the
+ * idempotency record, in one transaction; reply 201. */
+static int submit(struct api_req *r, struct checked *c, size_t n, int prio, const char *kind, json_t *spec,
+		  const char *idem_key, const char *body_hash)
+{
+	char err[Q_ERR_LEN] = "";
+	struct q_new *nw = htd_xcalloc(n, sizeof *nw);
+	int64_t *ids = htd_xcalloc(n, sizeof *ids);
+	for (size_t i = 0; i < n; i++) {
+		nw[i].setup = c[i].canonical;
+		nw[i].setup_hash = c[i].hash;
+		nw[i].label = c[i].label;
+		nw[i].priority = prio;
+		nw[i].max_attempts = r->s->cfg.max_attempts > 0 ? r->s->cfg.max_attempts : 5;
+	}
+	int64_t batch = 0;
+	int rc = q_begin(r->s->q, err);
+	if (rc == 0 && kind)
+		rc = q_batch_new(r->s->q, kind, spec, &batch, err);
+	if (rc == 0)
+		rc = q_submit(r->s->q, nw, (int)n, batch, ids, err);
+	json_t *reply = NULL;
+	char location[96];
+	if (rc == 0) {
+		if (kind) {
+			json_t *a = json_array();
+			for (size_t i = 0; i < n; i++)
+				json_array_append_new(a, json_integer(ids[i]));
+			reply = json_pack("{s:I, s:o, s:I}", "batch_id", (json_int_t)batch, "ids", a, "count",
+					  (json_int_t)n);
+			snprintf(location, sizeof location, "/api/v1/%s/%" PRId64,
+				 strcmp(kind, "sweep") == 0 ? "sweeps" : "batches", batch);
+		} else {
+			rc = q_get(r->s->q, ids[0], &reply, err);
+			snprintf(location, sizeof location, "/api/v1/simulations/%" PRId64, ids[0]);
+		}
+	}
+	if (rc == 0 && idem_key) {
+		char *text = json_dumps(reply, JSON_COMPACT);
+		char stored[1200];
+		snprintf(stored, sizeof stored, "%s", location);
+		/* the stored response: the Location, a newline, the body */
+		size_t need = strlen(stored) + strlen(text) + 2;
+		char *both = htd_xmalloc(need);
+		snprintf(both, need, "%s\n%s", stored, text);
+		rc = q_idem_put(r->s->q, idem_key, body_hash, 201, both, err);
+		free(both);
+		free(text);
+	}
+	if (rc == 0)
+		rc = q_commit(r->s->q, err);
+	free(nw);
+	free(ids);
+	if (rc != 0) {
+		q_rollback(r->s->q);
+		json_decref(reply);
+		return api_q_error(r, rc, err);
+	}
+	if (r->s->h.queued)
+		r->s->h.queued(r->s->h.ud);
+	api_changed(r->s);
+	char *text = json_dumps(reply, JSON_COMPACT | JSON_REAL_PRECISION(12));
+	json_decref(reply);
+	size_t len = strlen(text);
+	text = htd_xrealloc(text, len + 2);
+	text[len++] = '\n';
+	text[len] = '\0';
+	/* api_reply_bytes can't add a Location; build the reply here */
+	return api__reply_created(r, location, text, len, 0);
+}
+
+/* Idempotency-Key: replay, conflict or go on (returns 1 when replied). */
+static int idempotency(struct api_req *r, const char **key, char body_hash[17], int *rv)
+{
+	*key = api_header(r, "Idempotency-Key");
+	snprintf(body_hash, 17, "%016llx",
+		 sim_hash64(r->body ? r->body : "", r->len, SIM_HASH64_INIT) ^ sim_hash64(r->url, strlen(r->url), 0));
+	if (!*key)
+		return 0;
+	size_t kl = strlen(*key);
+	if (kl == 0 || kl > 200) {
+		*rv = api_problem(r, 400, "Idempotency-Key", "Idempotency-Key: must be 1 to 200 characters");
+		return 1;
+	}
+	int status = 0;
+	char *resp = NULL, err[Q_ERR_LEN] = "";
+	int rc = q_idem_get(r->s->q, *key, body_hash, &status, &resp, err);
+	if (rc == Q_ECONFLICT) {
+		*rv = api_problem(r, 422, "Idempotency-Key",
+				  "Idempotency-Key '%.64s' was used before with a different request", *key);
+		return 1;
+	}
+	if (rc < 0) {
+		*rv = api_q_error(r, rc, err);
+		return 1;
+	}
+	if (rc == 1) {
+		char *nl = strchr(resp, '\n');
+		const char *body = nl ? nl + 1 : resp;
+		if (nl)
+			*nl = '\0';
+		size_t len = strlen(body);
+		char *copy = htd_xmalloc(len + 2);
+		memcpy(copy, body, len);
+		copy[len++] = '\n';
+		copy[len] = '\0';
+		*rv = api__reply_created(r, resp, copy, len, 1);
+		free(resp);
+		return 1;
+	}
+	return 0;
+}
+
+/* POST /api/v1/simulations: one setup, or {"simulations": [...]}. */
+int api_sims_post(struct api_req *r)
+{
+	int rv = 0;
+	json_t *body;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	if (r->s->draining)
+		return api_problem(r, 503, NULL, "htatd is shutting down and accepts no new runs");
+	if (api_body_json(r, &body, &rv) != 0)
+		return rv;
+	const char *key;
+	char bh[17];
+	if (idempotency(r, &key, bh, &rv)) {
+		json_decref(body);
+		return rv;
+	}
+	int prio;
+	if (parse_priority(r, body, &prio, &rv) != 0) {
+		json_decref(body);
+		return rv;
+	}
+	json_t *list = json_object_get(body, "simulations");
+	if (!list) {
+		struct checked *c = htd_xcalloc(1, sizeof *c);
+		if (check_one(r, body, "", c, &rv) != 0) {
+			checked_free(c, 1);
+			json_decref(body);
+			return rv;
+		}
+		rv = submit(r, c, 1, prio, NULL, NULL, key, bh);
+		checked_free(c, 1);
+		json_decref(body);
+		return rv;
+	}
+	const char *k;
+	json_t *v;
+	json_object_foreach(body, k, v)
+	{
+		if (strcmp(k, "simulations") != 0) {
+			rv = api_problem(r, 400, k, "%.64s: unknown key of a batch (simulations, priority)", k);
+			json_decref(body);
+			return rv;
+		}
+	}
+	size_t n = json_array_size(list);
+	if (!json_is_array(list) || n == 0 || n > API_MAX_BATCH) {
+		json_decref(body);
+		return api_problem(r, 400, "simulations", "simulations: must be an array of 1 to %d setups",
+				   API_MAX_BATCH);
+	}
+	struct checked *c = htd_xcalloc(n, sizeof *c);
+	for (size_t i = 0; i < n; i++) {
+		char prefix[48];
+		snprintf(prefix, sizeof prefix, "simulations[%zu].", i);
+		if (check_one(r, json_array_get(list, i), prefix, &c[i], &rv) != 0) {
+			checked_free(c, n);
+			json_decref(body);
+			return rv;
+		}
+	}
+	rv = submit(r, c, n, prio, "batch", NULL, key, bh);
+	checked_free(c, n);
+	json_decref(body);
+	return rv;
+}
+
+/* POST /api/v1/sweeps: {"base": setup, "vary": {path: [values]}}. */
+int api_sweeps_post(struct api_req *r)
+{
+	int rv = 0;
+	json_t *body;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	if (r->s->draining)
+		return api_problem(r, 503, NULL, "htatd is shutting down and accepts no new runs");
+	if (api_body_json(r, &body, &rv) != 0)
+		return rv;
+	const char *key;
+	char bh[17];
+	if (idempotency(r, &key, bh, &rv)) {
+		json_decref(body);
+		return rv;
+	}
+	json_t *spec = json_deep_copy(body);
+	int prio;
+	if (parse_priority(r, body, &prio, &rv) != 0) {
+		json_decref(body);
+		json_decref(spec);
+		return rv;
+	}
+	char field[128] = "", err[API_ERR_LEN] = "";
+	json_t *runs = api_sweep_expand(spec, API_MAX_BATCH, field, sizeof field, err);
+	if (!runs) {
+		json_decref(body);
+		json_decref(spec);
+		return api_problem(r, 400, field, "%s", err);
+	}
+	size_t n = json_array_size(runs);
+	struct checked *c = htd_xcalloc(n, sizeof *c);
+	for (size_t i = 0; i < n; i++) {
+		json_t *setup = json_array_get(runs, i);
+		if (check_one(r, setup, "", &c[i], &rv) != 0) {
+			/* check_one has replied naming the setup's field; that is
+			 * the clearest pointer for a sweep too (base or a value) */
+			checked_free(c, n);
+			json_decref(runs);
+			json_decref(body);
+			json_decref(spec);
+			return rv;
+		}
+	}
+	rv = submit(r, c, n, prio, "sweep", spec, key, bh);
+	checked_free(c, n);
+	json_decref(runs);
+	json_decref(body);
+	json_decref(spec);
+	return rv;
+}
+
+static int parse_i64(const char *s, int64_t lo, int64_t hi, int64_t *out)
+{
+	char *end;
+	errno = 0;
+	long long v = strtoll(s, &end, 10);
+	if (errno || end == s || *end || v < lo || v > hi)
+		return -1;
+	*out = v;
+	return 0;
+}
+
+/* "1,2,3" into a heap array of ids (at most max). */
+static int parse_ids(const char *s, int64_t **out, int *n, int max)
+{
+	int cap = 16, k = 0;
+	int64_t *ids = htd_xmalloc((size_t)cap * sizeof *ids);
+	const char *p = s;
+	while (*p) {
+		const char *comma = strchr(p, ',');
+		size_t len = comma ? (size_t)(comma - p) : strlen(p);
+		char tok[24];
+		if (len == 0 || len >= sizeof tok || k >= max)
+			goto bad;
+		memcpy(tok, p, len);
+		tok[len] = '\0';
+		if (k == cap) {
+			cap *= 2;
+			ids = htd_xrealloc(ids, (size_t)cap * sizeof *ids);
+		}
+		if (parse_i64(tok, 1, INT64_C(1) << 53, &ids[k]) != 0)
+			goto bad;
+		k++;
+		p += len;
+		if (*p == ',')
+			p++;
+		if (comma && !*p)
+			goto bad;
+	}
+	if (k == 0)
+		goto bad;
+	*out = ids;
+	*n = k;
+	return 0;
+bad:
+	free(ids);
+	return -1;
+}
+
+/* GET /api/v1/simulations?state=&batch=&limit=&cursor=&ids=&order= */
+int api_sims_list(struct api_req *r)
+{
+	int rv = 0;
+	static const char *const allowed[] = {"state", "batch", "limit", "cursor", "ids", "order", NULL};
+	if (api_query_only(r, allowed, &rv) != 0)
+		return rv;
+	struct q_filter f = {.limit = 100};
+	const char *v;
+	if ((v = api_query(r, "state")) != NULL) {
+		char buf[128];
+		snprintf(buf, sizeof buf, "%s", v);
+		for (char *save, *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+			enum q_state st;
+			if (q_state_parse(t, &st) != 0)
+				return api_problem(r, 400, "state",
+						   "state: '%.32s' is not one of queued, running, done, failed, canceled",
+						   t);
+			f.states |= 1u << st;
+		}
+		if (!f.states)
+			return api_problem(r, 400, "state", "state: give one or more states, comma-separated");
+	}
+	int64_t x;
+	if ((v = api_query(r, "batch")) != NULL) {
+		if (parse_i64(v, 1, INT64_C(1) << 53, &x) != 0)
+			return api_problem(r, 400, "batch", "batch: must be a batch id");
+		f.batch = x;
+	}
+	if ((v = api_query(r, "limit")) != NULL) {
+		if (parse_i64(v, 1, 1000, &x) != 0)
+			return api_problem(r, 400, "limit", "limit: must be an integer from 1 to 1000");
+		f.limit = (int)x;
+	}
+	if ((v = api_query(r, "cursor")) != NULL) {
+		if (parse_i64(v, 1, INT64_C(1) << 53, &x) != 0)
+			return api_problem(r, 400, "cursor", "cursor: must be a next_cursor of an earlier page");
+		f.before = x;
+	}
+	if ((v = api_query(r, "order")) != NULL) {
+		if (strcmp(v, "asc") == 0)
+			f.ascending = 1;
+		else if (strcmp(v, "desc") != 0)
+			return api_problem(r, 400, "order", "order: must be asc or desc (the default, newest first)");
+	}
+	int64_t *ids = NULL;
+	if ((v = api_query(r, "ids")) != NULL) {
+		if (parse_ids(v, &ids, &f.n_ids, 1000) != 0)
+			return api_problem(r, 400, "ids", "ids: must be 1 to 1000 run ids, comma-separated");
+		f.ids = ids;
+	}
+	/* the list's ETag: the change sequence and the query */
+	char etag[80];
+	const char *q = strchr(r->url, '?');
+	(void)q;
+	unsigned long long h = SIM_HASH64_INIT;
+	static const char *const keys[] = {"state", "batch", "limit", "cursor", "ids", "order"};
+	for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) {
+		const char *qv = api_query(r, keys[i]);
+		h = sim_hash64(keys[i], strlen(keys[i]), h);
+		h = sim_hash64(qv ? qv : "\x01", qv ? strlen(qv) : 1, h);
+	}
+	snprintf(etag, sizeof etag, "\"l%" PRId64 "-%016llx\"", q_change_seq(r->s->q), h);
+	if (api_not_modified(r, etag, &rv)) {
+		free(ids);
+		return rv;
+	}
+	json_t *items;
+	int64_t next = 0;
+	char err[Q_ERR_LEN] = "";
+	int rc = q_list(r->s->q, &f, &items, &next, err);
+	free(ids);
+	if (rc != 0)
+		return api_q_error(r, rc, err);
+	json_t *body = json_pack("{s:o}", "simulations", items);
+	if (next) {
+		char c[24];
+		snprintf(c, sizeof c, "%" PRId64, next);
+		json_object_set_new(body, "next_cursor", json_string(c));
+	} else {
+		json_object_set_new(body, "next_cursor", json_null());
+	}
+	return api_reply_json(r, 200, body, etag);
+}
+
+static void run_etag(json_t *run, char *etag, size_t n)
+{
+	snprintf(etag, n, "\"r%" JSON_INTEGER_FORMAT "-v%" JSON_INTEGER_FORMAT "\"",
+		 json_integer_value(json_object_get(run, "id")), json_integer_value(json_object_get(run, "version")));
+}
+
+/* GET /api/v1/simulations/{id} */
+int api_sim_get(struct api_req *r)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	json_t *run;
+	char err[Q_ERR_LEN] = "", etag[64];
+	int rc = q_get(r->s->q, r->id, &run, err);
+	if (rc != 0)
+		return api_q_error(r, rc, err);
+	run_etag(run, etag, sizeof etag);
+	if (api_not_modified(r, etag, &rv)) {
+		json_decref(run);
+		return rv;
+	}
+	return api_reply_json(r, 200, run, etag);
+}
+
+/* DELETE /api/v1/simulations/{id}: 204; 409 while running. */
+int api_sim_delete(struct api_req *r)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	char err[Q_ERR_LEN] = "";
+	int rc = q_delete(r->s->q, r->id, err);
+	if (rc == Q_ESTATE)
+		return api_problem(r, 409, "state", "run %" PRId64 " is running: cancel it first", r->id);
+	if (rc != 0)
+		return api_q_error(r, rc, err);
+	api_changed(r->s);
+	return api_reply_json(r, 204, NULL, NULL);
+}
+
+/* POST /api/v1/simulations/{id}/cancel: 202 when a worker was signalled,
+ * 200 otherwise (already final, or canceled while queued). */
+int api_sim_cancel(struct api_req *r)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	char err[Q_ERR_LEN] = "";
+	int rc = q_cancel(r->s->q, r->id, api_now_ms(), err);
+	if (rc < 0)
+		return api_q_error(r, rc, err);
+	int status = 200;
+	if (rc == Q_RUNNING) {
+		if (r->s->h.cancel)
+			r->s->h.cancel(r->s->h.ud, r->id);
+		status = 202;
+	}
+	api_changed(r->s);
+	json_t *run;
+	if ((rc = q_get(r->s->q, r->id, &run, err)) != 0)
+		return api_q_error(r, rc, err);
+	return api_reply_json(r, status, run, NULL);
+}
+
+/* POST /api/v1/simulations/{id}/retry: 409 unless failed or canceled. */
+int api_sim_retry(struct api_req *r)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	if (r->s->draining)
+		return api_problem(r, 503, NULL, "htatd is shutting down and accepts no new runs");
+	char err[Q_ERR_LEN] = "";
+	json_t *run;
+	int rc = q_get(r->s->q, r->id, &run, err);
+	if (rc != 0)
+		return api_q_error(r, rc, err);
+	const char *st = json_string_value(json_object_get(run, "state"));
+	char state[16];
+	snprintf(state, sizeof state, "%s", st ? st : "?");
+	json_decref(run);
+	rc = q_retry(r->s->q, r->id, err);
+	if (rc == Q_ESTATE)
+		return api_problem(r, 409, "state", "run %" PRId64 " is %s: only failed or canceled runs can be retried",
+				   r->id, state);
+	if (rc != 0)
+		return api_q_error(r, rc, err);
+	if (r->s->h.queued)
+		r->s->h.queued(r->s->h.ud);
+	api_changed(r->s);
+	if ((rc = q_get(r->s->q, r->id, &run, err)) != 0)
+		return api_q_error(r, rc, err);
+	return api_reply_json(r, 200, run, NULL);
+}
+
+/* The series of a done run, or a reply (404, or 409 when not done). */
+static int load_series(struct api_req *r, struct q_series **s, json_t **run, int *rv)
+{
+	char err[Q_ERR_LEN] = "";
+	int rc = q_get(r->s->q, r->id, run, err);
+	if (rc != 0) {
+		*rv = api_q_error(r, rc, err);
+		return -1;
+	}
+	const char *st = json_string_value(json_object_get(*run, "state"));
+	if (!st || strcmp(st, "done") != 0) {
+		*rv = api_problem(r, 409, "state", "run %" PRId64 " is %s: series exist for done runs only", r->id,
+				  st ? st : "?");
+		json_decref(*run);
+		return -1;
+	}
+	if ((rc = q_series_get(r->s->q, r->id, s, err)) != 0) {
+		json_decref(*run);
+		*rv = api_q_error(r, rc, err);
+		return -1;
+	}
+	return 0;
+}
+
+/* GET /api/v1/simulations/{id}/series */
+int api_sim_series(struct api_req *r)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	struct q_series *s;
+	json_t *run;
+	if (load_series(r, &s, &run, &rv) != 0)
+		return rv;
+	char etag[64];
+	run_etag(run, etag, sizeof etag);
+	json_decref(run);
+	if (api_not_modified(r, etag, &rv)) {
+		q_series_free(s);
+		return rv;
+	}
+	json_t *j = api_series_json(s);
+	q_series_free(s);
+	json_object_set_new(j, "id", json_integer(r->id));
+	return api_reply_json(r, 200, j, etag);
+}
+
+static int series_file(struct api_req *r, int sto)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	struct q_series *s;
+	json_t *run;
+	if (load_series(r, &s, &run, &rv) != 0)
+		return rv;
+	json_decref(run);
+	size_t len;
+	char name[64], file[80];
+	snprintf(name, sizeof name, "htat-run-%" PRId64, r->id);
+	snprintf(file, sizeof file, "%s.%s", name, sto ? "sto" : "csv");
+	char *data = sto ? api_series_sto(s, name, &len) : api_series_csv(s, &len);
+	q_series_free(s);
+	if (!data)
+		return api_problem(r, 500, NULL, "out of memory formatting the series");
+	return api_reply_bytes(r, 200, sto ? "text/plain; charset=utf-8" : "text/csv; charset=utf-8", data, len,
+			       file);
+}
+
+/* GET /api/v1/simulations/{id}/series.csv */
+int api_sim_series_csv(struct api_req *r)
+{
+	return series_file(r, 0);
+}
+
+/* GET /api/v1/simulations/{id}/series.sto */
+int api_sim_series_sto(struct api_req *r)
+{
+	return series_file(r, 1);
+}
+
+/* Every run of a batch (or of ids), oldest first, as one JSON array. */
+static int collect(struct api_req *r, int64_t batch, const int64_t *ids, int nids, json_t **out, char *err)
+{
+	json_t *all = json_array();
+	struct q_filter f = {.batch = batch, .ids = ids, .n_ids = nids, .limit = 1000, .ascending = 1};
+	for (;;) {
+		json_t *items;
+		int64_t next = 0;
+		int rc = q_list(r->s->q, &f, &items, &next, err);
+		if (rc != 0) {
+			json_decref(all);
+			return rc;
+		}
+		json_array_extend(all, items);
+		json_decref(items);
+		if (!next || json_array_size(all) >= API_MAX_BATCH)
+			break;
+		f.before = next;
+	}
+	*out = all;
+	return 0;
+}
+
+/* GET /api/v1/sweeps/{id} (and /batches/{id}): counts by state and, per
+ * run, the varied values beside the summary metrics. */
+int api_sweep_get(struct api_req *r)
+{
+	int rv = 0;
+	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
+		return rv;
+	json_t *batch, *runs;
+	char err[Q_ERR_LEN] = "";
+	int rc = q_batch_get(r->s->q, r->id, &batch, err);
+	if (rc != 0)
+		return api_q_error(r, rc, err);
+	char etag[64];
+	snprintf(etag, sizeof etag, "\"b%" PRId64 "-%" PRId64 "\"", r->id, q_change_seq(r->s->q));
+	if (api_not_modified(r, etag, &rv)) {
+		json_decref(batch);
+		return rv;
+	}
+	if ((rc = collect(r, r->id, NULL, 0, &runs, err)) != 0) {
+		json_decref(batch);
+		return api_q_error(r, rc, err);
+	}
+	json_t *spec = json_object_get(batch, "spec");
+	json_t *rows = json_array();
+	size_t i;
+	json_t *run;
+	json_array_foreach(runs, i, run)
+	{
+		json_t *row = json_pack("{s:O, s:O, s:O}", "id", json_object_get(run, "id"), "state",
+					json_object_get(run, "state"), "label", json_object_get(run, "label"));
+		if (json_is_object(spec) && json_object_get(spec, "vary"))
+			json_object_set_new(row, "varied", api_sweep_varied(spec, json_object_get(run, "setup")));
+		json_t *sum = json_object_get(run, "summary");
+		if (sum)
+			json_object_set(row, "summary", sum);
+		json_t *e = json_object_get(run, "error");
+		if (e)
+			json_object_set(row, "error", e);
+		json_array_append_new(rows, row);
+	}
+	json_decref(runs);
+	json_object_set_new(batch, "runs", rows);
+	return api_reply_json(r, 200, batch, etag);
+}
+
+/* ids=… or batch=… of an export: the runs, or a reply. */
+static int export_runs(struct api_req *r, json_t **runs, int *rv)
+{
+	static const char *const allowed[] = {"ids", "batch", NULL};
+	if (api_query_only(r, allowed, rv) != 0)
+		return -1;
+	const char *ids_s = api_query(r, "ids"), *batch_s = api_query(r, "batch");
+	if ((ids_s == NULL) == (batch_s == NULL)) {
+		*rv = api_problem(r, 400, ids_s ? "batch" : "ids", "give either ids=1,2,3 or batch=ID");
+		return -1;
+	}
+	int64_t *ids = NULL, batch = 0;
+	int n = 0;
+	if (ids_s && parse_ids(ids_s, &ids, &n, API_MAX_BATCH) != 0) {
+		*rv = api_problem(r, 400, "ids", "ids: must be 1 to %d run ids, comma-separated", API_MAX_BATCH);
+		return -1;
+	}
+	if (batch_s && parse_i64(batch_s, 1, INT64_C(1) << 53, &batch) != 0) {
+		*rv = api_problem(r, 400, "batch", "batch: must be a batch id");
+		return -1;
+	}
+	char err[Q_ERR_LEN] = "";
+	if (batch) {
+		json_t *b;
+		int rc = q_batch_get(r->s->q, batch, &b, err);
+		if (rc != 0) {
+			*rv = api_q_error(r, rc, err);
+			return -1;
+		}
+		json_decref(b);
+	}
+	int rc = collect(r, batch, ids, n, runs, err);
+	free(ids);
+	if (rc != 0) {
+		*rv = api_q_error(r, rc, err);
+		return -1;
+	}
+	if (json_array_size(*runs) == 0) {
+		json_decref(*runs);
+		*rv = api_problem(r, 404, ids_s ? "ids" : "batch", "no such runs");
+		return -1;
+	}
+	return 0;
+}
+
+/* GET /api/v1/export.csv?ids=…|batch=… */
+int api_export_csv_get(struct api_req *r)
+{
+	int rv = 0;
+	json_t *runs;
+	if (export_runs(r, &runs, &rv) != 0)
+		return rv;
+	size_t len;
+	char *csv = api_export_csv(runs, &len);
+	json_decref(runs);
+	if (!csv)
+		return api_problem(r, 500, NULL, "out of memory formatting the export");
+	return api_reply_bytes(r, 200, "text/csv; charset=utf-8", csv, len, "htat-export.csv");
+}
+
+/* GET /api/v1/export.xlsx?ids=…|batch=…: a Summary sheet and the series of
+ * the first API_MAX_SERIES_SHEETS done runs, one sheet each. */
+int api_export_xlsx_get(struct api_req *r)
+{
+	int rv = 0;
+	json_t *runs;
+	if (export_runs(r, &runs, &rv) != 0)
+		return rv;
+	size_t n = json_array_size(runs);
+	struct q_series **series = htd_xcalloc(n, sizeof *series);
+	int sheets = 0;
+	char err[API_ERR_LEN] = "";
+	for (size_t i = 0; i < n && sheets < API_MAX_SERIES_SHEETS; i++) {
+		json_t *run = json_array_get(runs, i);
+		const char *st = json_string_value(json_object_get(run, "state"));
+		if (!st || strcmp(st, "done") != 0)
+			continue;
+		if (q_series_get(r->s->q, json_integer_value(json_object_get(run, "id")), &series[i], err) == 0)
+			sheets++;
+	}
+	const char *tmp = getenv("TMPDIR");
+	char path[PATH_MAX];
+	snprintf(path, sizeof path, "%s/htatd-export-XXXXXX", tmp && *tmp ? tmp : "/tmp");
+	int fd = mkstemp(path);
+	int rc = -1;
+	if (fd >= 0) {
+		close(fd);
+		rc = api_export_xlsx(runs, series, API_MAX_SERIES_SHEETS, path, err);
+	} else {
+		snprintf(err, sizeof err, "cannot create a temporary file: %s", strerror(errno));
+	}
+	for (size_t i = 0; i < n; i++)
+		q_series_free(series[i]);
+	free(series);
+	json_decref(runs);
+	char *data = NULL;
+	size_t len = 0;
+	if (rc == 0) {
+		FILE *f = fopen(path, "rb");
+		if (f && fseek(f, 0, SEEK_END) == 0) {
+			long sz = ftell(f);
+			if (sz > 0 && fseek(f, 0, SEEK_SET) == 0) {
+				data = htd_xmalloc((size_t)sz);
+				len = fread(data, 1, (size_t)sz, f);
+				if (len != (size_t)sz) {
+					free(data);
+					data = NULL;
+				}
+			}
+		}
+		if (f)
+			fclose(f);
+	}
+	if (fd >= 0)
+		unlink(path);
+	if (!data) {
+		htd_log_error("%s: %s", __func__, *err ? err : "cannot read the workbook back");
+		return api_problem(r, 500, NULL, "cannot write the workbook: %s", *err ? err : "read failed");
+	}
+	return api_reply_bytes(r, 200, "application/vnd.openxmlformats-officedocument.spreadsheetml.sheet", data, len,
+			       "htat-export.xlsx");
+}

@@ -1,0 +1,106 @@
+/*
+ * htd.h -- htatd's glue: configuration, logging, allocation, the daemon's
+ * one state object and its scheduler (DESIGN.md §2).
+ *
+ * The global mutable state of htatd is one struct htd_state, defined in
+ * htatd.c and passed to everything here explicitly; nothing below keeps
+ * state of its own except the log level in htd_log.c.
+ */
+#ifndef HTAT_HTD_H
+#define HTAT_HTD_H
+
+#include <limits.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <jansson.h>
+
+#include "q.h"
+
+#define HTD_ERR_LEN 256
+#define HTD_VERSION "0.4.0"
+
+/* ------------------------------------------------------------------------ */
+/* htd_log.c -- levelled logging to stderr                                   */
+/* ------------------------------------------------------------------------ */
+
+enum htd_level { HTD_LOG_ERROR = 3, HTD_LOG_WARN = 4, HTD_LOG_INFO = 6, HTD_LOG_DEBUG = 7 };
+
+/* Messages above level are dropped.  Under systemd (JOURNAL_STREAM set)
+ * lines get "<N>" priority prefixes and no time stamp; otherwise an ISO
+ * time and the level's name. */
+void htd_log_init(enum htd_level level);
+/* "error", "warn", "info", "debug": 0 and *out, or -1. */
+int htd_log_parse_level(const char *s, enum htd_level *out);
+void htd_log(enum htd_level level, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+#define htd_log_error(...) htd_log(HTD_LOG_ERROR, __VA_ARGS__)
+#define htd_log_warn(...) htd_log(HTD_LOG_WARN, __VA_ARGS__)
+#define htd_log_info(...) htd_log(HTD_LOG_INFO, __VA_ARGS__)
+#define htd_log_debug(...) htd_log(HTD_LOG_DEBUG, __VA_ARGS__)
+/* Log at error level with strerror(errno) appended (htd_fatal) or not
+ * (htd_fatalx), and exit(1). */
+void htd_fatal(const char *fmt, ...) __attribute__((format(printf, 1, 2), noreturn));
+void htd_fatalx(const char *fmt, ...) __attribute__((format(printf, 1, 2), noreturn));
+
+/* Allocation for daemon/ and api/: never returns NULL (logs and aborts on
+ * exhaustion or on a size that overflows). */
+void *htd_xmalloc(size_t n);
+void *htd_xcalloc(size_t n, size_t size);
+void *htd_xrealloc(void *p, size_t n);
+char *htd_xstrdup(const char *s);
+
+/* ------------------------------------------------------------------------ */
+/* htd_config.c -- command line and config file                              */
+/* ------------------------------------------------------------------------ */
+
+struct htd_config {
+	char state_dir[PATH_MAX];   /* --state-dir: htatd.db and runs/ */
+	char listen_addr[64];       /* numeric IPv4 or IPv6 address */
+	int port;                   /* 0 = pick a free one */
+	int workers;                /* at most this many runs at once */
+	int max_attempts;           /* claims of a run before a restart fails it */
+	double run_timeout_s;       /* wall-time limit of one run */
+	uint64_t worker_mem_mb;     /* RLIMIT_AS of a worker, 0 = none */
+	int keep_run_dirs;          /* 1: keep runs/<id> after import */
+	char token_file[PATH_MAX];  /* "" = no token */
+	double shutdown_grace_s;    /* SIGTERM: how long running runs may finish */
+	double cancel_grace_s;      /* TERM -> KILL delay for a canceled or timed-out run */
+	char models_dir[PATH_MAX];  /* models/ */
+	char static_dir[PATH_MAX];  /* static/ */
+	char vendor_dir[PATH_MAX];  /* Chart.js from libjs-chart.js */
+	char sim_path[PATH_MAX];    /* the htat-sim executable */
+	char port_file[PATH_MAX];   /* --port-file: the bound port is written here */
+	enum htd_level log_level;
+};
+
+/* Defaults: listen 127.0.0.1:8080, workers = online CPUs, max_attempts 5,
+ * run_timeout_s 3600, worker_mem_mb 2048, shutdown grace 30 s, cancel
+ * grace 5 s, models/static dirs compiled in, htat-sim beside htatd. */
+void htd_config_defaults(struct htd_config *c, const char *argv0);
+/* Read "key = value" lines (# comments) from path into c. 0, or -1 with
+ * err naming the line and the key. */
+int htd_config_load(struct htd_config *c, const char *path, char *err);
+/* Set one key from its text value: 0, or -1 with err naming the key. */
+int htd_config_set(struct htd_config *c, const char *key, const char *value, char *err);
+/* "ADDR:PORT" or "[v6]:PORT": 0, or -1 with err. */
+int htd_parse_listen(const char *s, char *addr, size_t addrlen, int *port, char *err);
+/* 1 when addr is a loopback address (127.0.0.0/8, ::1). */
+int htd_addr_is_loopback(const char *addr);
+
+/* ------------------------------------------------------------------------ */
+/* htd_models.c -- what htatd reads from models/                             */
+/* ------------------------------------------------------------------------ */
+
+struct htd_models; /* opaque */
+
+/* Load the HBE presets and subjects of models_dir.  NULL with err. */
+struct htd_models *htd_models_load(const char *models_dir, char *err);
+void htd_models_free(struct htd_models *m);
+/* Validate one setup object: 0 with *canonical (free()) and hash (16 hex
+ * digits + NUL) of the canonical JSON, or -1 with the setup's field (""
+ * for the whole object) and a message. */
+int htd_models_check(struct htd_models *m, json_t *setup, char **canonical, char hash[17], char *field,
+		     size_t fieldlen, char *err);
+/* The body of GET /api/v1/options (new reference). */
+json_t *htd_models_options(struct htd_models *m);
+
+#endif
