@@ -161,11 +161,29 @@ models: $(BUILD)/htat-sim
 debug:
 	$(Q)$(MAKE) OPT="-O0 -g3" BUILD=build-debug
 
+# make install [PREFIX=/usr/local] [DESTDIR=]: binaries, models, the page,
+# the systemd unit (paths rewritten for PREFIX) and the example config
+# (installed as /etc/htatd/htatd.conf only when none is there).
+SYSTEMD_DIR ?= /etc/systemd/system
 install:
-	$(Q)$(MAKE) --no-print-directory BUILD=build-install MODELS_DIR=$(PREFIX)/share/htat/models build-install/htat-sim
-	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/htat/models
-	install -m 0755 build-install/htat-sim $(DESTDIR)$(PREFIX)/bin/
+	$(Q)sh scripts/deps.sh build
+	$(Q)$(MAKE) --no-print-directory BUILD=build-install MODELS_DIR=$(PREFIX)/share/htat/models \
+		STATIC_DIR=$(PREFIX)/share/htat/static build-install/htat-sim build-install/htatd
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/htat/models $(DESTDIR)$(PREFIX)/share/htat/static
+	install -m 0755 build-install/htat-sim build-install/htatd $(DESTDIR)$(PREFIX)/bin/
 	cp -r models/. $(DESTDIR)$(PREFIX)/share/htat/models/
+	cp -r static/. $(DESTDIR)$(PREFIX)/share/htat/static/
+	install -d $(DESTDIR)$(SYSTEMD_DIR) $(DESTDIR)/etc/htatd
+	sed 's|/usr/local|$(PREFIX)|g' systemd/htatd.service >$(DESTDIR)$(SYSTEMD_DIR)/htatd.service
+	chmod 0644 $(DESTDIR)$(SYSTEMD_DIR)/htatd.service
+	[ -e $(DESTDIR)/etc/htatd/htatd.conf ] || install -m 0644 systemd/htatd.conf.example $(DESTDIR)/etc/htatd/htatd.conf
+
+# make run: install what is missing, build, start htatd on ./var and print
+# the page's URL (Ctrl-C stops it; HTAT_LISTEN=ADDR:PORT to move it).
+run:
+	$(Q)sh scripts/deps.sh build
+	$(Q)$(MAKE) --no-print-directory $(BUILD)/htat-sim $(BUILD)/htatd
+	$(Q)sh scripts/run.sh $(BUILD)
 
 clean:
 	rm -rf $(BUILD) build-debug build-install build-san

@@ -251,6 +251,10 @@ static void finished(struct htd_state *st, int idx, int status)
 	json_t *summary = NULL, *error = NULL;
 	struct q_series *series = NULL;
 	int bad = wk_outcome(l->w, status, &summary, &series, &error);
+	if (bad < 0) {
+		error = json_pack("{s:s, s:s}", "reason", "bad_results", "message", strerror(-bad));
+		bad = 1;
+	}
 	const char *state;
 	int rc;
 	if (l->shutdown && bad) {
@@ -271,6 +275,12 @@ static void finished(struct htd_state *st, int idx, int status)
 			snprintf(msg, sizeof msg, "exceeded the wall-time limit of %g s", st->cfg.run_timeout_s);
 			json_object_set_new(error, "reason", json_string("timeout"));
 			json_object_set_new(error, "message", json_string(msg));
+		} else if (WIFSIGNALED(status) && WTERMSIG(status) == SIGXCPU) {
+			json_object_set_new(error, "reason", json_string("timeout"));
+			json_object_set_new(error, "message", json_string("exceeded the worker's CPU-time limit"));
+		} else if (WIFSIGNALED(status) && WTERMSIG(status) == SIGXFSZ) {
+			json_object_set_new(error, "reason", json_string("file_limit"));
+			json_object_set_new(error, "message", json_string("wrote more than the worker's 1 GiB file limit"));
 		} else if (WIFSIGNALED(status) && st->cfg.worker_mem_mb &&
 			   (WTERMSIG(status) == SIGABRT || WTERMSIG(status) == SIGSEGV)) {
 			/* what a failed allocation under RLIMIT_AS usually looks like */
