@@ -151,7 +151,7 @@ bench: deps
 	$(Q)$(MAKE) --no-print-directory bench-run
 
 .PHONY: bench-run
-bench-run: $(BUILD)/htat-sim $(BENCH_BIN)
+bench-run: $(BUILD)/htat-sim $(BUILD)/htatd $(BENCH_BIN)
 	$(Q)sh bench/run.sh $(BUILD)
 
 # Regenerate the committed model files from ../shared/data (needs it).

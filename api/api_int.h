@@ -144,8 +144,9 @@ extern const char *const api_metric_names[];
 
 /* One row per run (runs: a JSON array of run objects): the setup columns,
  * then the metrics (empty cells for runs that are not done).  RFC 4180
- * (CRLF, fields with , " CR LF quoted; cells that start with = + - @ are
- * not altered: they are numbers or text in quotes).  malloc'd, *len bytes,
+ * (CRLF, fields with , " CR LF quoted; text cells that start with = + - @,
+ * tab or CR get a leading apostrophe so that a spreadsheet does not run
+ * them as formulas; numbers are left as they are).  malloc'd, *len bytes,
  * NUL-terminated; NULL on allocation failure. */
 char *api_export_csv(json_t *runs, size_t *len);
 

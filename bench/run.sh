@@ -11,3 +11,5 @@ echo "== htat-sim strength --sex male --percentile 5 --fatigue severe (wall time
 s=$(date +%s.%N)
 "$BUILD/htat-sim" strength --sex male --percentile 5 --fatigue severe >/dev/null
 echo "$(echo "$(date +%s.%N) - $s" | bc -l 2>/dev/null || echo '?') s"
+echo "== htatd over HTTP (bench/http.sh)"
+sh bench/http.sh "$BUILD"
