@@ -1,0 +1,1401 @@
+/*
+ * q_sql.c -- all SQL of the simulation queue (DESIGN.md §2, §4): opening
+ * and migrating the database, transactions, submitting, the scheduler's
+ * claim / progress / finish / recover, and the API's cancel / retry /
+ * delete / list / get / events.  Every statement binds its parameters and
+ * is prepared once per connection (struct q_db caches them).  Every change
+ * of a run that q_get can show (created, state, progress, deleted) goes
+ * through log_change(), which bumps the run's version, inserts a changes
+ * row and prunes the change log, so version and change sequence never
+ * disagree.  Nothing here forks, signals, touches HTTP or the file system
+ * beyond the database file, or keeps state outside struct q_db.
+ */
+#include <assert.h>
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <sqlite3.h>
+
+#include "q_int.h"
+
+#define BUSY_TIMEOUT_MS 5000
+#define CHANGES_KEPT 10000
+#define IDEM_TTL_MS (24 * 3600 * 1000LL)
+
+#define RUN_COLS                                                                                                       \
+	"r.id, r.state, r.setup, r.label, r.batch_id, r.priority, r.created_at, r.started_at, r.finished_at, "         \
+	"r.attempts, r.max_attempts, r.progress, r.version, s.summary, r.error"
+#define RUN_FROM " FROM runs r LEFT JOIN results s ON s.run_id = r.id"
+
+/* X(id, what, sql): every cached statement; "what" names it in messages. */
+#define Q__STMTS(X)                                                                                                    \
+	X(ST_BEGIN, "begin", "BEGIN IMMEDIATE")                                                                        \
+	X(ST_COMMIT, "commit", "COMMIT")                                                                               \
+	X(ST_ROLLBACK, "rollback", "ROLLBACK")                                                                         \
+	X(ST_SAVEPOINT, "savepoint", "SAVEPOINT q_op")                                                                 \
+	X(ST_RELEASE, "release", "RELEASE q_op")                                                                       \
+	X(ST_ROLLBACK_TO, "rollback to", "ROLLBACK TO q_op")                                                           \
+	X(ST_USER_VERSION, "user_version", "PRAGMA user_version")                                                      \
+	X(ST_CHANGE_INS, "log change",                                                                                 \
+	  "INSERT INTO changes (run_id, kind, state, progress, at) SELECT id, ?2, state, progress, ?3 FROM runs "      \
+	  "WHERE id = ?1")                                                                                             \
+	X(ST_RUN_MARK, "log change", "UPDATE runs SET version = version + 1, seq = ?2, updated_at = ?3 WHERE id = ?1") \
+	X(ST_CHANGE_PRUNE, "prune changes", "DELETE FROM changes WHERE seq <= ?1")                                     \
+	X(ST_BATCH_INS, "new batch", "INSERT INTO batches (kind, spec, created_at) VALUES (?1, ?2, ?3)")               \
+	X(ST_BATCH_EXISTS, "find batch", "SELECT 1 FROM batches WHERE id = ?1")                                        \
+	X(ST_BATCH_GET, "get batch", "SELECT kind, spec, created_at FROM batches WHERE id = ?1")                       \
+	X(ST_RUN_INS, "submit",                                                                                        \
+	  "INSERT INTO runs (state, setup, setup_hash, label, batch_id, priority, max_attempts, created_at, "          \
+	  "updated_at) VALUES ('queued', ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?7)")                                             \
+	X(ST_IDEM_GET, "idempotency",                                                                                  \
+	  "SELECT body_hash, status, response FROM idempotency WHERE key = ?1 AND created_at >= ?2")                   \
+	X(ST_IDEM_HASH, "idempotency", "SELECT body_hash FROM idempotency WHERE key = ?1")                             \
+	X(ST_IDEM_PRUNE, "idempotency", "DELETE FROM idempotency WHERE created_at < ?1")                               \
+	X(ST_IDEM_PUT, "idempotency",                                                                                  \
+	  "INSERT INTO idempotency (key, body_hash, status, response, created_at) VALUES (?1, ?2, ?3, ?4, ?5) "        \
+	  "ON CONFLICT (key) DO NOTHING")                                                                              \
+	X(ST_CLAIM, "claim",                                                                                           \
+	  "UPDATE runs SET state = 'running', started_at = ?1, finished_at = NULL, attempts = attempts + 1, "          \
+	  "progress = 0, pid = NULL, cancel_requested = 0 WHERE id = (SELECT id FROM runs WHERE state = 'queued' "     \
+	  "ORDER BY priority DESC, id LIMIT 1) RETURNING id, attempts, setup")                                         \
+	X(ST_STATE, "find run", "SELECT state FROM runs WHERE id = ?1")                                                \
+	X(ST_SET_PID, "set pid", "UPDATE runs SET pid = ?2 WHERE id = ?1")                                             \
+	X(ST_PROGRESS, "progress",                                                                                     \
+	  "UPDATE runs SET progress = ?2 WHERE id = ?1 AND state = 'running' AND progress <> ?2")                      \
+	X(ST_FINISH, "finish",                                                                                         \
+	  "UPDATE runs SET state = ?2, finished_at = ?3, pid = NULL, error = ?4, "                                     \
+	  "progress = CASE WHEN ?2 = 'done' THEN 1.0 ELSE progress END WHERE id = ?1 AND state = 'running'")           \
+	X(ST_RESULT_DEL, "delete result", "DELETE FROM results WHERE run_id = ?1")                                     \
+	X(ST_SERIES_DEL, "delete series", "DELETE FROM series WHERE run_id = ?1")                                      \
+	X(ST_RESULT_INS, "store result",                                                                               \
+	  "INSERT INTO results (run_id, summary, model_version, t1c7_impulse_Ns, t1c7_peak_N, t1c7_mean_N) "           \
+	  "VALUES (?1, ?2, ?3, ?4, ?5, ?6)")                                                                           \
+	X(ST_SERIES_INS, "store series",                                                                               \
+	  "INSERT INTO series (run_id, ord, name, unit, data) VALUES (?1, ?2, ?3, ?4, ?5)")                            \
+	X(ST_REQUEUE, "requeue",                                                                                       \
+	  "UPDATE runs SET state = 'queued', attempts = max(attempts - ?2, 0), started_at = NULL, "                    \
+	  "finished_at = NULL, progress = 0, pid = NULL, cancel_requested = 0 WHERE id = ?1 AND state = 'running'")    \
+	X(ST_RUNNING, "recover",                                                                                       \
+	  "SELECT id, attempts, max_attempts, cancel_requested FROM runs WHERE state = 'running' ORDER BY id")         \
+	X(ST_CANCEL_QUEUED, "cancel",                                                                                  \
+	  "UPDATE runs SET state = 'canceled', finished_at = ?2 WHERE id = ?1 AND state = 'queued'")                   \
+	X(ST_CANCEL_MARK, "cancel", "UPDATE runs SET cancel_requested = 1 WHERE id = ?1 AND state = 'running'")        \
+	X(ST_CANCEL_REQ, "cancel", "SELECT cancel_requested FROM runs WHERE id = ?1 AND state = 'running'")            \
+	X(ST_RETRY, "retry",                                                                                           \
+	  "UPDATE runs SET state = 'queued', attempts = 0, error = NULL, progress = 0, started_at = NULL, "            \
+	  "finished_at = NULL, pid = NULL, cancel_requested = 0 WHERE id = ?1 AND state IN ('failed', 'canceled')")    \
+	X(ST_DELETE, "delete", "DELETE FROM runs WHERE id = ?1 AND state <> 'running'")                                \
+	X(ST_GET, "get run", "SELECT " RUN_COLS RUN_FROM " WHERE r.id = ?1")                                           \
+	X(ST_SUMMARY, "summary",                                                                                       \
+	  "SELECT s.summary FROM runs r JOIN results s ON s.run_id = r.id WHERE r.id = ?1 AND r.state = 'done'")       \
+	X(ST_SERIES_SEL, "series", "SELECT name, unit, data FROM series WHERE run_id = ?1 ORDER BY ord")               \
+	X(ST_COUNTS_ALL, "counts", "SELECT state, count(*) FROM runs GROUP BY state")                                  \
+	X(ST_COUNTS_BATCH, "counts", "SELECT state, count(*) FROM runs WHERE batch_id = ?1 GROUP BY state")            \
+	X(ST_SEQ, "change seq", "SELECT coalesce(max(seq), 0) FROM changes")                                           \
+	X(ST_OLDEST, "events", "SELECT coalesce(min(seq), 0) FROM changes")                                            \
+	X(ST_EVENTS, "events",                                                                                         \
+	  "SELECT seq, run_id, state, progress, kind FROM changes WHERE seq > ?1 ORDER BY seq LIMIT ?2")
+
+enum stmt_id {
+#define ST__ENUM(id, what, sql) id,
+	Q__STMTS(ST__ENUM)
+#undef ST__ENUM
+	    ST_COUNT
+};
+
+static const char *const stmt_sql[ST_COUNT] = {
+#define ST__SQL(id, what, sql) [id] = sql,
+    Q__STMTS(ST__SQL)
+#undef ST__SQL
+};
+
+static const char *const stmt_what[ST_COUNT] = {
+#define ST__WHAT(id, what, sql) [id] = what,
+    Q__STMTS(ST__WHAT)
+#undef ST__WHAT
+};
+
+struct q_db {
+	sqlite3 *db;                /* the one writing connection */
+	sqlite3_stmt *st[ST_COUNT]; /* prepared on first use, finalized by q_close */
+};
+
+/* ------------------------------------------------------------------------ */
+/* helpers                                                                   */
+/* ------------------------------------------------------------------------ */
+
+static int64_t clock_ms(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
+}
+
+/* Map an SQLite result to a Q_E* code and say what failed. */
+static int sql_error(sqlite3 *db, int rc, const char *what, char *err)
+{
+	int code = Q_ESQL;
+	int sys = db ? sqlite3_system_errno(db) : 0;
+	switch (rc & 0xff) {
+	case SQLITE_FULL:
+		code = Q_EFULL;
+		break;
+	case SQLITE_READONLY:
+	case SQLITE_PERM:
+		code = Q_EREADONLY;
+		break;
+	case SQLITE_CANTOPEN:
+	case SQLITE_IOERR:
+		if (sys == EACCES || sys == EPERM || sys == EROFS)
+			code = Q_EREADONLY;
+		else if (sys == ENOSPC || sys == EDQUOT)
+			code = Q_EFULL;
+		break;
+	case SQLITE_CONSTRAINT:
+		code = Q_EINVAL;
+		break;
+	default:
+		break;
+	}
+	const char *msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+	if (sys != 0 && ((rc & 0xff) == SQLITE_CANTOPEN || (rc & 0xff) == SQLITE_IOERR))
+		return q__error(err, code, "%s: %s (%s)", what, msg, strerror(sys));
+	return q__error(err, code, "%s: %s", what, msg);
+}
+
+static int prep(struct q_db *q, enum stmt_id id, sqlite3_stmt **out, char *err)
+{
+	if (q->st[id] == NULL) {
+		int rc = sqlite3_prepare_v3(q->db, stmt_sql[id], -1, SQLITE_PREPARE_PERSISTENT, &q->st[id], NULL);
+		if (rc != SQLITE_OK)
+			return sql_error(q->db, rc, stmt_what[id], err);
+	}
+	*out = q->st[id];
+	return 0;
+}
+
+static void finish(sqlite3_stmt *s)
+{
+	sqlite3_reset(s);
+	sqlite3_clear_bindings(s);
+}
+
+/* Bind parameters 1, 2, ... by fmt: i int64_t, I int64_t with 0 as NULL,
+ * d int, f double, F double with NaN as NULL, s string (NULL as NULL),
+ * b blob (const void *, int length).  Strings and blobs must outlive the
+ * statement's steps. */
+static int bind_v(sqlite3_stmt *s, const char *fmt, va_list ap)
+{
+	int rc = SQLITE_OK;
+	for (int i = 1; *fmt != '\0' && rc == SQLITE_OK; fmt++, i++) {
+		switch (*fmt) {
+		case 'i':
+			rc = sqlite3_bind_int64(s, i, va_arg(ap, int64_t));
+			break;
+		case 'I': {
+			int64_t v = va_arg(ap, int64_t);
+			rc = v ? sqlite3_bind_int64(s, i, v) : sqlite3_bind_null(s, i);
+			break;
+		}
+		case 'd':
+			rc = sqlite3_bind_int(s, i, va_arg(ap, int));
+			break;
+		case 'f':
+			rc = sqlite3_bind_double(s, i, va_arg(ap, double));
+			break;
+		case 'F': {
+			double v = va_arg(ap, double);
+			rc = isnan(v) ? sqlite3_bind_null(s, i) : sqlite3_bind_double(s, i, v);
+			break;
+		}
+		case 's': {
+			const char *v = va_arg(ap, const char *);
+			rc = v ? sqlite3_bind_text(s, i, v, -1, SQLITE_STATIC) : sqlite3_bind_null(s, i);
+			break;
+		}
+		case 'b': {
+			const void *p = va_arg(ap, const void *);
+			int n = va_arg(ap, int);
+			rc = n > 0 ? sqlite3_bind_blob(s, i, p, n, SQLITE_STATIC) : sqlite3_bind_zeroblob(s, i, 0);
+			break;
+		}
+		default:
+			assert(!"bad bind format");
+			rc = SQLITE_MISUSE;
+		}
+	}
+	return rc;
+}
+
+/* Prepare (cached) and bind a statement whose rows the caller steps; the
+ * caller ends with finish(). */
+static int query(struct q_db *q, enum stmt_id id, sqlite3_stmt **out, char *err, const char *fmt, ...)
+{
+	int rc = prep(q, id, out, err);
+	if (rc < 0)
+		return rc;
+	va_list ap;
+	va_start(ap, fmt);
+	int brc = bind_v(*out, fmt, ap);
+	va_end(ap);
+	if (brc != SQLITE_OK) {
+		rc = sql_error(q->db, brc, stmt_what[id], err);
+		finish(*out);
+		return rc;
+	}
+	return 0;
+}
+
+/* Run a statement to its end: the number of rows it changed, or Q_E*. */
+static int run(struct q_db *q, enum stmt_id id, char *err, const char *fmt, ...)
+{
+	sqlite3_stmt *s = NULL;
+	int rc = prep(q, id, &s, err);
+	if (rc < 0)
+		return rc;
+	va_list ap;
+	va_start(ap, fmt);
+	int src = bind_v(s, fmt, ap);
+	va_end(ap);
+	if (src == SQLITE_OK) {
+		while ((src = sqlite3_step(s)) == SQLITE_ROW)
+			;
+	}
+	rc =
+	    src == SQLITE_DONE || src == SQLITE_OK ? sqlite3_changes(q->db) : sql_error(q->db, src, stmt_what[id], err);
+	finish(s);
+	return rc;
+}
+
+/* The error of a step that returned neither a row nor the end. */
+static int step_error(struct q_db *q, enum stmt_id id, int src, char *err)
+{
+	return sql_error(q->db, src, stmt_what[id], err);
+}
+
+/* Make one call atomic: BEGIN IMMEDIATE when no transaction is open (*own
+ * = 1), else a savepoint inside the caller's transaction. */
+static int tx_open(struct q_db *q, int *own, char *err)
+{
+	*own = sqlite3_get_autocommit(q->db);
+	int rc = run(q, *own ? ST_BEGIN : ST_SAVEPOINT, err, "");
+	return rc < 0 ? rc : 0;
+}
+
+/* End what tx_open began: commit (or release) when rc >= 0, else roll it
+ * back; returns rc, or the commit's error. */
+static int tx_close(struct q_db *q, int own, int rc, char *err)
+{
+	if (rc >= 0) {
+		int c = run(q, own ? ST_COMMIT : ST_RELEASE, err, "");
+		if (c >= 0)
+			return rc;
+		rc = c;
+	}
+	/* errors here are ignored: SQLite may have rolled back already */
+	if (own) {
+		if (!sqlite3_get_autocommit(q->db))
+			run(q, ST_ROLLBACK, NULL, "");
+	} else if (!sqlite3_get_autocommit(q->db)) {
+		run(q, ST_ROLLBACK_TO, NULL, "");
+		run(q, ST_RELEASE, NULL, "");
+	}
+	return rc;
+}
+
+/* Record a change of run id (its state and progress after the change):
+ * a changes row, the run's version and seq, the pruning of old changes. */
+static int log_change(struct q_db *q, int64_t id, const char *kind, int64_t now, char *err)
+{
+	int rc = run(q, ST_CHANGE_INS, err, "isi", id, kind, now);
+	if (rc <= 0)
+		return rc < 0 ? rc : q__error(err, Q_ENOTFOUND, "run %lld: no such run", (long long)id);
+	int64_t seq = sqlite3_last_insert_rowid(q->db);
+	rc = run(q, ST_RUN_MARK, err, "iii", id, seq, now);
+	if (rc >= 0 && seq > CHANGES_KEPT)
+		rc = run(q, ST_CHANGE_PRUNE, err, "i", (int64_t)(seq - CHANGES_KEPT));
+	return rc < 0 ? rc : 0;
+}
+
+/* The state of run id: 0, Q_ENOTFOUND or Q_E*. */
+static int run_state(struct q_db *q, int64_t id, enum q_state *st, char *err)
+{
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, ST_STATE, &s, err, "i", id);
+	if (rc < 0)
+		return rc;
+	int src = sqlite3_step(s);
+	if (src == SQLITE_ROW) {
+		if (q_state_parse((const char *)sqlite3_column_text(s, 0), st) != 0)
+			rc = q__error(err, Q_ESQL, "run %lld: unknown state in the database", (long long)id);
+	} else if (src == SQLITE_DONE) {
+		rc = q__error(err, Q_ENOTFOUND, "run %lld: no such run", (long long)id);
+	} else {
+		rc = step_error(q, ST_STATE, src, err);
+	}
+	finish(s);
+	return rc;
+}
+
+/* Why a conditional update of run id changed nothing: Q_ENOTFOUND or
+ * Q_ESTATE (naming the state it is in). */
+static int not_updated(struct q_db *q, int64_t id, const char *action, char *err)
+{
+	enum q_state st;
+	int rc = run_state(q, id, &st, err);
+	if (rc < 0)
+		return rc;
+	return q__error(err, Q_ESTATE, "run %lld: cannot %s a %s run", (long long)id, action, q_state_name(st));
+}
+
+static int pragma_int(struct q_db *q, enum stmt_id id, int *v, char *err)
+{
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, id, &s, err, "");
+	if (rc < 0)
+		return rc;
+	int src = sqlite3_step(s);
+	if (src == SQLITE_ROW)
+		*v = sqlite3_column_int(s, 0);
+	else
+		rc = step_error(q, id, src, err);
+	finish(s);
+	return rc;
+}
+
+/* ------------------------------------------------------------------------ */
+/* opening, migrations, transactions                                         */
+/* ------------------------------------------------------------------------ */
+
+static int exec(struct q_db *q, const char *sql, const char *what, char *err)
+{
+	int rc = sqlite3_exec(q->db, sql, NULL, NULL, NULL);
+	return rc == SQLITE_OK ? 0 : sql_error(q->db, rc, what, err);
+}
+
+static int set_pragmas(struct q_db *q, const char *path, char *err)
+{
+	sqlite3_stmt *s = NULL;
+	int rc = sqlite3_prepare_v2(q->db, "PRAGMA journal_mode = WAL", -1, &s, NULL);
+	if (rc != SQLITE_OK)
+		return sql_error(q->db, rc, path, err);
+	rc = sqlite3_step(s);
+	if (rc != SQLITE_ROW) {
+		rc = sql_error(q->db, rc, path, err);
+		sqlite3_finalize(s);
+		return rc;
+	}
+	const char *mode = (const char *)sqlite3_column_text(s, 0);
+	int wal = mode != NULL && strcmp(mode, "wal") == 0;
+	if (!wal)
+		q__error(err, Q_ESQL, "%s: cannot switch to WAL (journal mode %s)", path, mode ? mode : "?");
+	sqlite3_finalize(s);
+	if (!wal)
+		return Q_ESQL;
+	if ((rc = exec(q, "PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON", path, err)) < 0)
+		return rc;
+	sqlite3_stmt *fk = NULL;
+	if (sqlite3_prepare_v2(q->db, "PRAGMA foreign_keys", -1, &fk, NULL) != SQLITE_OK)
+		return sql_error(q->db, SQLITE_ERROR, path, err);
+	int on = sqlite3_step(fk) == SQLITE_ROW && sqlite3_column_int(fk, 0) == 1;
+	sqlite3_finalize(fk);
+	return on ? 0 : q__error(err, Q_ESQL, "%s: this SQLite does not enforce foreign keys", path);
+}
+
+/* Apply the migrations after the file's version, each in its own
+ * transaction; the version is read again under the write lock. */
+static int migrate(struct q_db *q, const char *path, int v, char *err)
+{
+	while (v < q__n_migrations) {
+		int rc = run(q, ST_BEGIN, err, "");
+		if (rc < 0)
+			return rc;
+		if ((rc = pragma_int(q, ST_USER_VERSION, &v, err)) < 0)
+			goto fail;
+		if (v > q__n_migrations) {
+			rc = q__error(err, Q_ENEWER, "%s: schema version %d is newer than this htatd's %d", path, v,
+			              q__n_migrations);
+			goto fail;
+		}
+		if (v == q__n_migrations) {
+			run(q, ST_ROLLBACK, NULL, "");
+			break;
+		}
+		char what[300], set[64];
+		snprintf(what, sizeof what, "%s: migration %d", path, v + 1);
+		snprintf(set, sizeof set, "PRAGMA user_version = %d", v + 1);
+		if ((rc = exec(q, q__migrations[v], what, err)) < 0 || (rc = exec(q, set, what, err)) < 0)
+			goto fail;
+		if ((rc = run(q, ST_COMMIT, err, "")) < 0)
+			goto fail;
+		v++;
+		continue;
+	fail:
+		if (!sqlite3_get_autocommit(q->db))
+			run(q, ST_ROLLBACK, NULL, "");
+		return rc;
+	}
+	return 0;
+}
+
+/* A failure to open that comes from a directory we may not write: SQLite's
+ * own errno is then often that of its read-only fallback (ENOENT). */
+static int dir_refuses_writes(const char *path)
+{
+	char dir[4096];
+	const char *slash = strrchr(path, '/');
+	size_t n = slash == NULL ? 0 : slash == path ? 1 : (size_t)(slash - path);
+	if (n >= sizeof dir)
+		return 0;
+	if (n == 0)
+		strcpy(dir, ".");
+	else
+		memcpy(dir, path, n), dir[n] = '\0';
+	return access(dir, W_OK) != 0 && (errno == EACCES || errno == EROFS || errno == EPERM);
+}
+
+/* Open the database at path (q.h): NULL on failure with err and *code. */
+struct q_db *q_open(const char *path, int *code, char *err)
+{
+	struct q_db *q = q__xcalloc(1, sizeof *q);
+	int v = 0, rc = sqlite3_open_v2(path, &q->db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, NULL);
+	if (rc != SQLITE_OK) {
+		rc = sql_error(q->db, rc, path, err);
+		goto fail;
+	}
+	sqlite3_extended_result_codes(q->db, 1);
+	sqlite3_busy_timeout(q->db, BUSY_TIMEOUT_MS);
+	/* the version first: a newer file must be left exactly as it is */
+	if ((rc = pragma_int(q, ST_USER_VERSION, &v, err)) < 0)
+		goto fail;
+	if (v > q__n_migrations) {
+		rc = q__error(err, Q_ENEWER, "%s: schema version %d is newer than this htatd's %d", path, v,
+		              q__n_migrations);
+		goto fail;
+	}
+	if ((rc = set_pragmas(q, path, err)) < 0 || (rc = migrate(q, path, v, err)) < 0)
+		goto fail;
+	if (code != NULL)
+		*code = 0;
+	return q;
+fail:
+	if (rc == Q_ESQL && dir_refuses_writes(path))
+		rc = q__error(err, Q_EREADONLY, "%s: cannot open the database: its directory is not writable", path);
+	if (code != NULL)
+		*code = rc;
+	q_close(q);
+	return NULL;
+}
+
+/* Close the connection (rolling back an open transaction); NULL is a
+ * no-op. */
+void q_close(struct q_db *q)
+{
+	if (q == NULL)
+		return;
+	for (int i = 0; i < ST_COUNT; i++)
+		sqlite3_finalize(q->st[i]);
+	sqlite3_close(q->db);
+	free(q);
+}
+
+/* The newest schema version this build knows: the number of migrations. */
+int q_schema_version(void)
+{
+	return q__n_migrations;
+}
+
+/* BEGIN IMMEDIATE: 0, Q_EINVAL when a transaction is already open, Q_E*. */
+int q_begin(struct q_db *q, char *err)
+{
+	if (!sqlite3_get_autocommit(q->db))
+		return q__error(err, Q_EINVAL, "a transaction is already open");
+	int rc = run(q, ST_BEGIN, err, "");
+	return rc < 0 ? rc : 0;
+}
+
+/* COMMIT: 0, Q_EINVAL when none is open, Q_E* (the transaction is then
+ * rolled back). */
+int q_commit(struct q_db *q, char *err)
+{
+	if (sqlite3_get_autocommit(q->db))
+		return q__error(err, Q_EINVAL, "no transaction is open");
+	int rc = run(q, ST_COMMIT, err, "");
+	if (rc < 0 && !sqlite3_get_autocommit(q->db))
+		run(q, ST_ROLLBACK, NULL, "");
+	return rc < 0 ? rc : 0;
+}
+
+/* ROLLBACK of the open transaction, if any. */
+void q_rollback(struct q_db *q)
+{
+	if (!sqlite3_get_autocommit(q->db))
+		run(q, ST_ROLLBACK, NULL, "");
+}
+
+/* ------------------------------------------------------------------------ */
+/* submitting                                                                */
+/* ------------------------------------------------------------------------ */
+
+static char *dump_compact(const json_t *j)
+{
+	return json_dumps(j, JSON_COMPACT | JSON_ENCODE_ANY | JSON_REAL_PRECISION(17));
+}
+
+/* A new batch (q.h): 0 and *id; Q_EINVAL for another kind, Q_E*. */
+int q_batch_new(struct q_db *q, const char *kind, json_t *spec, int64_t *id, char *err)
+{
+	if (kind == NULL || (strcmp(kind, "batch") != 0 && strcmp(kind, "sweep") != 0))
+		return q__error(err, Q_EINVAL, "batch kind must be \"batch\" or \"sweep\"");
+	char *text = spec && !json_is_null(spec) ? dump_compact(spec) : NULL;
+	if (spec && !json_is_null(spec) && text == NULL)
+		return q__error(err, Q_EINVAL, "batch spec cannot be encoded as JSON");
+	int rc = run(q, ST_BATCH_INS, err, "ssi", kind, text, clock_ms());
+	free(text);
+	if (rc < 0)
+		return rc;
+	if (id != NULL)
+		*id = sqlite3_last_insert_rowid(q->db);
+	return 0;
+}
+
+static int check_new(const struct q_new *r, int i, char *err)
+{
+	if (r->setup == NULL || r->setup_hash == NULL)
+		return q__error(err, Q_EINVAL, "run %d: setup and setup_hash are required", i);
+	if (r->priority < 0 || r->priority > 9)
+		return q__error(err, Q_EINVAL, "run %d: priority %d is outside 0..9", i, r->priority);
+	if (r->max_attempts < 1)
+		return q__error(err, Q_EINVAL, "run %d: max_attempts must be at least 1", i);
+	json_t *setup = json_loads(r->setup, 0, NULL);
+	int ok = json_is_object(setup);
+	json_decref(setup);
+	if (!ok)
+		return q__error(err, Q_EINVAL, "run %d: setup is not a JSON object", i);
+	json_t *label = json_string(r->label ? r->label : "");
+	if (label == NULL)
+		return q__error(err, Q_EINVAL, "run %d: label is not UTF-8", i);
+	json_decref(label);
+	return 0;
+}
+
+/* Insert n queued runs into batch (0 = none) atomically (q.h): 0 and
+ * ids[i] (ids may be NULL); Q_EINVAL for a bad run or an unknown batch. */
+int q_submit(struct q_db *q, const struct q_new *runs, int n, int64_t batch, int64_t *ids, char *err)
+{
+	if (n < 0 || (n > 0 && runs == NULL))
+		return q__error(err, Q_EINVAL, "no runs to submit");
+	for (int i = 0; i < n; i++) {
+		int rc = check_new(&runs[i], i, err);
+		if (rc < 0)
+			return rc;
+	}
+	if (n == 0)
+		return 0;
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	if (batch != 0) {
+		sqlite3_stmt *s = NULL;
+		if ((rc = query(q, ST_BATCH_EXISTS, &s, err, "i", batch)) < 0)
+			return tx_close(q, own, rc, err);
+		int src = sqlite3_step(s);
+		if (src == SQLITE_DONE)
+			rc = q__error(err, Q_EINVAL, "no such batch %lld", (long long)batch);
+		else if (src != SQLITE_ROW)
+			rc = step_error(q, ST_BATCH_EXISTS, src, err);
+		finish(s);
+	}
+	int64_t now = clock_ms();
+	for (int i = 0; i < n && rc >= 0; i++) {
+		const struct q_new *r = &runs[i];
+		rc = run(q, ST_RUN_INS, err, "sssIddi", r->setup, r->setup_hash, r->label ? r->label : "", batch,
+		         r->priority, r->max_attempts, now);
+		if (rc < 0)
+			break;
+		int64_t id = sqlite3_last_insert_rowid(q->db);
+		rc = log_change(q, id, "created", now, err);
+		if (ids != NULL)
+			ids[i] = id;
+	}
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+/* Idempotency-Key lookup (q.h): 1 with *status and *response (free()),
+ * 0 when unseen (or older than 24 h), Q_ECONFLICT, Q_E*. */
+int q_idem_get(struct q_db *q, const char *key, const char *body_hash, int *status, char **response, char *err)
+{
+	if (key == NULL || body_hash == NULL)
+		return q__error(err, Q_EINVAL, "idempotency key and body hash are required");
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, ST_IDEM_GET, &s, err, "si", key, (int64_t)(clock_ms() - IDEM_TTL_MS));
+	if (rc < 0)
+		return rc;
+	int src = sqlite3_step(s);
+	if (src == SQLITE_ROW) {
+		const char *h = (const char *)sqlite3_column_text(s, 0);
+		const char *resp = (const char *)sqlite3_column_text(s, 2);
+		if (h == NULL || strcmp(h, body_hash) != 0) {
+			rc = q__error(err, Q_ECONFLICT, "idempotency key reused with another request body");
+		} else {
+			if (status != NULL)
+				*status = sqlite3_column_int(s, 1);
+			if (response != NULL)
+				*response = q__xstrdup(resp ? resp : "");
+			rc = 1;
+		}
+	} else if (src != SQLITE_DONE) {
+		rc = step_error(q, ST_IDEM_GET, src, err);
+	}
+	finish(s);
+	return rc;
+}
+
+/* Store the first response to key (q.h); keys older than 24 h are dropped
+ * first.  0 (also when key is already stored with this body_hash: the
+ * first response stays), Q_ECONFLICT with another body_hash, Q_E*. */
+int q_idem_put(struct q_db *q, const char *key, const char *body_hash, int status, const char *response, char *err)
+{
+	if (key == NULL || body_hash == NULL || response == NULL)
+		return q__error(err, Q_EINVAL, "idempotency key, body hash and response are required");
+	int64_t now = clock_ms();
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	rc = run(q, ST_IDEM_PRUNE, err, "i", (int64_t)(now - IDEM_TTL_MS));
+	if (rc >= 0)
+		rc = run(q, ST_IDEM_PUT, err, "ssdsi", key, body_hash, status, response, now);
+	if (rc == 0) {
+		sqlite3_stmt *s = NULL;
+		if ((rc = query(q, ST_IDEM_HASH, &s, err, "s", key)) >= 0) {
+			int src = sqlite3_step(s);
+			if (src == SQLITE_ROW) {
+				const char *h = (const char *)sqlite3_column_text(s, 0);
+				if (h == NULL || strcmp(h, body_hash) != 0)
+					rc = q__error(err, Q_ECONFLICT,
+					              "idempotency key reused with another request body");
+			} else {
+				rc = step_error(q, ST_IDEM_HASH, src == SQLITE_DONE ? SQLITE_ERROR : src, err);
+			}
+			finish(s);
+		}
+	}
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+/* ------------------------------------------------------------------------ */
+/* the scheduler's side                                                      */
+/* ------------------------------------------------------------------------ */
+
+/* Claim the next queued run (q.h): 1 and *out (out->setup: free()), 0 when
+ * none is queued, Q_E*. */
+int q_claim(struct q_db *q, int64_t now_ms, struct q_claimed *out, char *err)
+{
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	sqlite3_stmt *s = NULL;
+	int64_t id = 0;
+	int attempt = 0;
+	char *setup = NULL;
+	if ((rc = query(q, ST_CLAIM, &s, err, "i", now_ms)) >= 0) {
+		int src = sqlite3_step(s);
+		if (src == SQLITE_ROW) {
+			id = sqlite3_column_int64(s, 0);
+			attempt = sqlite3_column_int(s, 1);
+			const char *t = (const char *)sqlite3_column_text(s, 2);
+			setup = q__xstrdup(t ? t : "{}");
+			src = sqlite3_step(s);
+		}
+		if (src != SQLITE_DONE)
+			rc = step_error(q, ST_CLAIM, src, err);
+		finish(s);
+	}
+	if (rc >= 0 && id != 0)
+		rc = log_change(q, id, "state", now_ms, err);
+	rc = tx_close(q, own, rc, err);
+	if (rc < 0 || id == 0) {
+		free(setup);
+		return rc < 0 ? rc : 0;
+	}
+	out->id = id;
+	out->attempt = attempt;
+	out->setup = setup;
+	return 1;
+}
+
+/* Record the worker's pid, 0 clearing it; not a change of the run's
+ * representation (no version bump).  0, Q_ENOTFOUND, Q_E*. */
+int q_set_pid(struct q_db *q, int64_t id, int pid, char *err)
+{
+	int rc = run(q, ST_SET_PID, err, "iI", id, (int64_t)pid);
+	if (rc == 0)
+		return q__error(err, Q_ENOTFOUND, "run %lld: no such run", (long long)id);
+	return rc < 0 ? rc : 0;
+}
+
+/* Progress of a running run, clamped to 0..1 (q.h).  An unchanged value or
+ * another state is a no-op returning 0; Q_EINVAL for NaN, Q_ENOTFOUND. */
+int q_progress(struct q_db *q, int64_t id, double progress, char *err)
+{
+	if (isnan(progress))
+		return q__error(err, Q_EINVAL, "progress is not a number");
+	progress = progress < 0 ? 0 : progress > 1 ? 1 : progress;
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	rc = run(q, ST_PROGRESS, err, "if", id, progress);
+	if (rc > 0) {
+		rc = log_change(q, id, "progress", clock_ms(), err);
+	} else if (rc == 0) {
+		enum q_state st;
+		rc = run_state(q, id, &st, err);
+	}
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+static void encode_le(const double *v, int n, unsigned char *out)
+{
+	for (int i = 0; i < n; i++) {
+		uint64_t u;
+		memcpy(&u, &v[i], sizeof u);
+		for (int b = 0; b < 8; b++)
+			out[8 * i + b] = (unsigned char)(u >> (8 * b));
+	}
+}
+
+static void decode_le(const unsigned char *in, int n, double *v)
+{
+	for (int i = 0; i < n; i++) {
+		uint64_t u = 0;
+		for (int b = 0; b < 8; b++)
+			u |= (uint64_t)in[8 * i + b] << (8 * b);
+		memcpy(&v[i], &u, sizeof u);
+	}
+}
+
+static int check_series(const struct q_series *s, char *err)
+{
+	if (s == NULL)
+		return 0;
+	if (s->nchannels < 0 || s->nrows < 0 || s->nrows > INT_MAX / 8 || (s->nchannels > 0 && s->ch == NULL))
+		return q__error(err, Q_EINVAL, "malformed series (%d channels, %d rows)", s->nchannels, s->nrows);
+	for (int i = 0; i < s->nchannels; i++) {
+		if (s->ch[i].name == NULL || (s->nrows > 0 && s->ch[i].values == NULL))
+			return q__error(err, Q_EINVAL, "series channel %d has no name or no values", i);
+		json_t *t = json_string(s->ch[i].name);
+		json_t *u = json_string(s->ch[i].unit ? s->ch[i].unit : "");
+		int ok = t && u;
+		json_decref(t);
+		json_decref(u);
+		if (!ok)
+			return q__error(err, Q_EINVAL, "series channel %d: name or unit is not UTF-8", i);
+	}
+	return 0;
+}
+
+static double summary_num(const json_t *summary, const char *key)
+{
+	const json_t *v = json_object_get(summary, key);
+	return json_is_number(v) ? json_number_value(v) : NAN;
+}
+
+/* A running run is done (q.h): state, summary and series in one
+ * transaction.  0, Q_ESTATE when it is not running, Q_ENOTFOUND, Q_EINVAL
+ * for a summary that is not an object or a malformed series, Q_E*. */
+int q_finish_done(struct q_db *q, int64_t id, int64_t now_ms, json_t *summary, const struct q_series *series, char *err)
+{
+	if (!json_is_object(summary))
+		return q__error(err, Q_EINVAL, "run %lld: the summary is not a JSON object", (long long)id);
+	int rc = check_series(series, err);
+	if (rc < 0)
+		return rc;
+	char *text = dump_compact(summary);
+	if (text == NULL)
+		return q__error(err, Q_EINVAL, "run %lld: the summary cannot be encoded", (long long)id);
+	int own;
+	if ((rc = tx_open(q, &own, err)) < 0) {
+		free(text);
+		return rc;
+	}
+	rc = run(q, ST_FINISH, err, "isis", id, "done", now_ms, (const char *)NULL);
+	if (rc == 0)
+		rc = not_updated(q, id, "finish", err);
+	if (rc >= 0)
+		rc = run(q, ST_RESULT_DEL, err, "i", id);
+	if (rc >= 0)
+		rc = run(q, ST_SERIES_DEL, err, "i", id);
+	if (rc >= 0) {
+		const json_t *mv = json_object_get(summary, "model_version");
+		rc = run(q, ST_RESULT_INS, err, "issFFF", id, text, json_is_string(mv) ? json_string_value(mv) : NULL,
+		         summary_num(summary, "t1c7_impulse_Ns"), summary_num(summary, "t1c7_peak_N"),
+		         summary_num(summary, "t1c7_mean_N"));
+	}
+	if (rc >= 0 && series != NULL && series->nchannels > 0) {
+		int bytes = series->nrows * 8;
+		unsigned char *buf = q__xmalloc((size_t)bytes);
+		for (int i = 0; i < series->nchannels && rc >= 0; i++) {
+			const struct q_channel *c = &series->ch[i];
+			encode_le(c->values, series->nrows, buf);
+			rc = run(q, ST_SERIES_INS, err, "idssb", id, i, c->name, c->unit ? c->unit : "",
+			         (const void *)buf, bytes);
+		}
+		free(buf);
+	}
+	if (rc >= 0)
+		rc = log_change(q, id, "state", now_ms, err);
+	free(text);
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+/* Move a running run to failed or canceled with error (may be NULL). */
+static int finish_other(struct q_db *q, int64_t id, int64_t now_ms, enum q_state st, const char *error, char *err)
+{
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	rc = run(q, ST_FINISH, err, "isis", id, q_state_name(st), now_ms, error);
+	if (rc == 0)
+		rc = not_updated(q, id, "finish", err);
+	if (rc >= 0)
+		rc = log_change(q, id, "state", now_ms, err);
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+/* A running run failed with error (an object, stored as it is) (q.h).  0,
+ * Q_ESTATE when not running, Q_ENOTFOUND, Q_EINVAL, Q_E*. */
+int q_finish_failed(struct q_db *q, int64_t id, int64_t now_ms, json_t *error, char *err)
+{
+	if (!json_is_object(error))
+		return q__error(err, Q_EINVAL, "run %lld: the error is not a JSON object", (long long)id);
+	char *text = dump_compact(error);
+	if (text == NULL)
+		return q__error(err, Q_EINVAL, "run %lld: the error cannot be encoded", (long long)id);
+	int rc = finish_other(q, id, now_ms, Q_FAILED, text, err);
+	free(text);
+	return rc;
+}
+
+/* A running run was canceled (q.h).  0, Q_ESTATE when not running,
+ * Q_ENOTFOUND, Q_E*. */
+int q_finish_canceled(struct q_db *q, int64_t id, int64_t now_ms, char *err)
+{
+	return finish_other(q, id, now_ms, Q_CANCELED, NULL, err);
+}
+
+/* A running run back to queued (q.h), its cancel mark cleared: the caller
+ * checks q_cancel_requested first.  0, Q_ESTATE, Q_ENOTFOUND, Q_E*. */
+int q_requeue(struct q_db *q, int64_t id, int refund, char *err)
+{
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	rc = run(q, ST_REQUEUE, err, "id", id, refund ? 1 : 0);
+	if (rc == 0)
+		rc = not_updated(q, id, "requeue", err);
+	if (rc >= 0)
+		rc = log_change(q, id, "state", clock_ms(), err);
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+struct left_running {
+	int64_t id;
+	int attempts, max_attempts, cancel;
+};
+
+/* At start-up (q.h): every run left running is queued again (its attempt
+ * stays counted), failed with reason "daemon_restart" when its attempts
+ * reached max_attempts, or canceled when a cancel had been asked for it
+ * (counted in neither *requeued nor *failed).  One transaction. */
+int q_recover(struct q_db *q, int64_t now_ms, int *requeued, int *failed, char *err)
+{
+	int nq = 0, nf = 0, n = 0, cap = 0;
+	struct left_running *left = NULL;
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	sqlite3_stmt *s = NULL;
+	if ((rc = query(q, ST_RUNNING, &s, err, "")) >= 0) {
+		int src;
+		while ((src = sqlite3_step(s)) == SQLITE_ROW) {
+			if (n == cap) {
+				cap = cap ? 2 * cap : 16;
+				struct left_running *nl = q__xmalloc((size_t)cap * sizeof *nl);
+				if (n > 0)
+					memcpy(nl, left, (size_t)n * sizeof *nl);
+				free(left);
+				left = nl;
+			}
+			left[n].id = sqlite3_column_int64(s, 0);
+			left[n].attempts = sqlite3_column_int(s, 1);
+			left[n].max_attempts = sqlite3_column_int(s, 2);
+			left[n].cancel = sqlite3_column_int(s, 3);
+			n++;
+		}
+		if (src != SQLITE_DONE)
+			rc = step_error(q, ST_RUNNING, src, err);
+		finish(s);
+	}
+	for (int i = 0; i < n && rc >= 0; i++) {
+		const struct left_running *r = &left[i];
+		if (r->cancel) {
+			rc = run(q, ST_FINISH, err, "isis", r->id, "canceled", now_ms, (const char *)NULL);
+		} else if (r->attempts >= r->max_attempts) {
+			char msg[160];
+			snprintf(msg, sizeof msg, "htatd restarted while the run was running (attempt %d of %d)",
+			         r->attempts, r->max_attempts);
+			json_t *e = json_pack("{s:s, s:s}", "reason", "daemon_restart", "message", msg);
+			char *text = dump_compact(e);
+			json_decref(e);
+			rc = run(q, ST_FINISH, err, "isis", r->id, "failed", now_ms, text);
+			free(text);
+			nf++;
+		} else {
+			rc = run(q, ST_REQUEUE, err, "id", r->id, 0);
+			nq++;
+		}
+		if (rc >= 0)
+			rc = log_change(q, r->id, "state", now_ms, err);
+	}
+	free(left);
+	rc = tx_close(q, own, rc, err);
+	if (rc < 0)
+		return rc;
+	if (requeued != NULL)
+		*requeued = nq;
+	if (failed != NULL)
+		*failed = nf;
+	return 0;
+}
+
+/* ------------------------------------------------------------------------ */
+/* the API's side                                                            */
+/* ------------------------------------------------------------------------ */
+
+/* Cancel (q.h): Q_QUEUED (now canceled), Q_RUNNING (marked: the caller
+ * signals the worker), or the terminal state left as it is; Q_ENOTFOUND,
+ * Q_E*. */
+int q_cancel(struct q_db *q, int64_t id, int64_t now_ms, char *err)
+{
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	enum q_state st = Q_QUEUED;
+	rc = run_state(q, id, &st, err);
+	if (rc >= 0 && st == Q_QUEUED) {
+		rc = run(q, ST_CANCEL_QUEUED, err, "ii", id, now_ms);
+		if (rc >= 0)
+			rc = log_change(q, id, "state", now_ms, err);
+	} else if (rc >= 0 && st == Q_RUNNING) {
+		rc = run(q, ST_CANCEL_MARK, err, "i", id);
+	}
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : (int)st;
+}
+
+/* 1 when a cancel was asked for this running run; 0 otherwise (errors
+ * included). */
+int q_cancel_requested(struct q_db *q, int64_t id)
+{
+	sqlite3_stmt *s = NULL;
+	if (query(q, ST_CANCEL_REQ, &s, NULL, "i", id) < 0)
+		return 0;
+	int yes = sqlite3_step(s) == SQLITE_ROW && sqlite3_column_int(s, 0) != 0;
+	finish(s);
+	return yes;
+}
+
+/* Retry a failed or canceled run (q.h): queued, attempts 0, error,
+ * progress, times and results cleared.  0, Q_ESTATE, Q_ENOTFOUND, Q_E*. */
+int q_retry(struct q_db *q, int64_t id, char *err)
+{
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	rc = run(q, ST_RETRY, err, "i", id);
+	if (rc == 0)
+		rc = not_updated(q, id, "retry", err);
+	if (rc >= 0)
+		rc = run(q, ST_RESULT_DEL, err, "i", id);
+	if (rc >= 0)
+		rc = run(q, ST_SERIES_DEL, err, "i", id);
+	if (rc >= 0)
+		rc = log_change(q, id, "state", clock_ms(), err);
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+/* Delete a run with its result and series (q.h); the "deleted" event
+ * carries the state it had.  0, Q_ESTATE while running, Q_ENOTFOUND. */
+int q_delete(struct q_db *q, int64_t id, char *err)
+{
+	int own, rc = tx_open(q, &own, err);
+	if (rc < 0)
+		return rc;
+	enum q_state st;
+	rc = run_state(q, id, &st, err);
+	if (rc >= 0 && st == Q_RUNNING)
+		rc = q__error(err, Q_ESTATE, "run %lld: cannot delete a running run", (long long)id);
+	if (rc >= 0)
+		rc = log_change(q, id, "deleted", clock_ms(), err);
+	if (rc >= 0)
+		rc = run(q, ST_DELETE, err, "i", id);
+	rc = tx_close(q, own, rc, err);
+	return rc < 0 ? rc : 0;
+}
+
+/* A row of RUN_COLS as JSON. */
+static int row_json(sqlite3_stmt *s, json_t **out, char *err)
+{
+	struct q__run_row r;
+	r.id = sqlite3_column_int64(s, 0);
+	if (q_state_parse((const char *)sqlite3_column_text(s, 1), &r.state) != 0)
+		return q__error(err, Q_ESQL, "run %lld: unknown state in the database", (long long)r.id);
+	r.setup = (const char *)sqlite3_column_text(s, 2);
+	r.label = (const char *)sqlite3_column_text(s, 3);
+	r.batch = sqlite3_column_int64(s, 4);
+	r.priority = sqlite3_column_int(s, 5);
+	r.created_at = sqlite3_column_int64(s, 6);
+	r.started_at = sqlite3_column_type(s, 7) == SQLITE_NULL ? Q__NO_TIME : sqlite3_column_int64(s, 7);
+	r.finished_at = sqlite3_column_type(s, 8) == SQLITE_NULL ? Q__NO_TIME : sqlite3_column_int64(s, 8);
+	r.attempts = sqlite3_column_int(s, 9);
+	r.max_attempts = sqlite3_column_int(s, 10);
+	r.progress = sqlite3_column_double(s, 11);
+	r.version = sqlite3_column_int64(s, 12);
+	r.summary = (const char *)sqlite3_column_text(s, 13);
+	r.error = (const char *)sqlite3_column_text(s, 14);
+	if (r.setup == NULL)
+		return q__error(err, Q_ESQL, "run %lld: no setup in the database", (long long)r.id);
+	if (r.label == NULL)
+		r.label = "";
+	return q__run_json(&r, out, err);
+}
+
+static int bind_list(sqlite3_stmt *s, const struct q_filter *f, const char *ids, int *k)
+{
+	int rc = SQLITE_OK;
+	for (int i = 0; i < Q_NSTATES && rc == SQLITE_OK; i++) {
+		if (f->states & (1u << i))
+			rc = sqlite3_bind_text(s, ++*k, q_state_name((enum q_state)i), -1, SQLITE_STATIC);
+	}
+	if (rc == SQLITE_OK && f->batch != 0)
+		rc = sqlite3_bind_int64(s, ++*k, f->batch);
+	if (rc == SQLITE_OK && ids != NULL)
+		rc = sqlite3_bind_text(s, ++*k, ids, -1, SQLITE_STATIC);
+	if (rc == SQLITE_OK && f->before > 0)
+		rc = sqlite3_bind_int64(s, ++*k, f->before);
+	if (rc == SQLITE_OK)
+		rc = sqlite3_bind_int(s, ++*k, f->limit + 1);
+	return rc;
+}
+
+/* The runs matching f (q.h): 0, *items (a new array of run objects) and
+ * *next (the last id of this page when more follow, else 0); Q_EINVAL for
+ * a bad filter, Q_E*.  With ids, the ids are returned in the list's order
+ * (newest first unless ascending). */
+int q_list(struct q_db *q, const struct q_filter *f, json_t **items, int64_t *next, char *err)
+{
+	*items = NULL;
+	if (next != NULL)
+		*next = 0;
+	if (f->limit < 1 || f->limit > 1000)
+		return q__error(err, Q_EINVAL, "limit %d is outside 1..1000", f->limit);
+	if ((f->states >> Q_NSTATES) != 0)
+		return q__error(err, Q_EINVAL, "unknown state in the filter");
+	if (f->n_ids < 0 || (f->n_ids > 0 && f->ids == NULL) || f->before < 0)
+		return q__error(err, Q_EINVAL, "malformed filter");
+	char *ids = NULL;
+	if (f->n_ids > 0) {
+		size_t cap = (size_t)f->n_ids * 22 + 3, len = 0;
+		ids = q__xmalloc(cap);
+		ids[len++] = '[';
+		for (int i = 0; i < f->n_ids; i++)
+			len += (size_t)snprintf(ids + len, cap - len, "%s%lld", i ? "," : "", (long long)f->ids[i]);
+		ids[len++] = ']';
+		ids[len] = '\0';
+	}
+	/* the text comes from fixed pieces only; every value is bound */
+	char sql[1024];
+	size_t n = (size_t)snprintf(sql, sizeof sql, "SELECT %s%s WHERE 1", RUN_COLS, RUN_FROM);
+	if (f->states != 0) {
+		n += (size_t)snprintf(sql + n, sizeof sql - n, " AND r.state IN (");
+		for (int i = 0, first = 1; i < Q_NSTATES; i++) {
+			if (f->states & (1u << i)) {
+				n += (size_t)snprintf(sql + n, sizeof sql - n, first ? "?" : ", ?");
+				first = 0;
+			}
+		}
+		n += (size_t)snprintf(sql + n, sizeof sql - n, ")");
+	}
+	if (f->batch != 0)
+		n += (size_t)snprintf(sql + n, sizeof sql - n, " AND r.batch_id = ?");
+	if (ids != NULL)
+		n += (size_t)snprintf(sql + n, sizeof sql - n, " AND r.id IN (SELECT value FROM json_each(?))");
+	if (f->before > 0)
+		n += (size_t)snprintf(sql + n, sizeof sql - n, f->ascending ? " AND r.id > ?" : " AND r.id < ?");
+	snprintf(sql + n, sizeof sql - n, " ORDER BY r.id %s LIMIT ?", f->ascending ? "ASC" : "DESC");
+
+	sqlite3_stmt *s = NULL;
+	int rc = sqlite3_prepare_v2(q->db, sql, -1, &s, NULL);
+	if (rc != SQLITE_OK) {
+		free(ids);
+		return sql_error(q->db, rc, "list", err);
+	}
+	int k = 0;
+	rc = bind_list(s, f, ids, &k);
+	if (rc != SQLITE_OK) {
+		rc = sql_error(q->db, rc, "list", err);
+		sqlite3_finalize(s);
+		free(ids);
+		return rc;
+	}
+	json_t *arr = json_array();
+	int count = 0, src;
+	int64_t last = 0;
+	rc = 0;
+	while ((src = sqlite3_step(s)) == SQLITE_ROW) {
+		if (count == f->limit) {
+			if (next != NULL)
+				*next = last;
+			break;
+		}
+		json_t *run_obj;
+		if ((rc = row_json(s, &run_obj, err)) < 0)
+			break;
+		json_array_append_new(arr, run_obj);
+		last = sqlite3_column_int64(s, 0);
+		count++;
+	}
+	if (rc >= 0 && src != SQLITE_ROW && src != SQLITE_DONE)
+		rc = sql_error(q->db, src, "list", err);
+	sqlite3_finalize(s);
+	free(ids);
+	if (rc < 0) {
+		json_decref(arr);
+		if (next != NULL)
+			*next = 0;
+		return rc;
+	}
+	*items = arr;
+	return 0;
+}
+
+/* One run as JSON (q.h): 0 and *run (new reference), Q_ENOTFOUND, Q_E*. */
+int q_get(struct q_db *q, int64_t id, json_t **run_out, char *err)
+{
+	*run_out = NULL;
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, ST_GET, &s, err, "i", id);
+	if (rc < 0)
+		return rc;
+	int src = sqlite3_step(s);
+	if (src == SQLITE_ROW)
+		rc = row_json(s, run_out, err);
+	else if (src == SQLITE_DONE)
+		rc = q__error(err, Q_ENOTFOUND, "run %lld: no such run", (long long)id);
+	else
+		rc = step_error(q, ST_GET, src, err);
+	finish(s);
+	return rc;
+}
+
+/* The whole summary.json of a done run: 0 and *summary (new reference),
+ * Q_ENOTFOUND (no such run or not done), Q_ESQL. */
+int q_summary(struct q_db *q, int64_t id, json_t **summary, char *err)
+{
+	*summary = NULL;
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, ST_SUMMARY, &s, err, "i", id);
+	if (rc < 0)
+		return rc;
+	int src = sqlite3_step(s);
+	if (src == SQLITE_ROW) {
+		json_error_t je;
+		json_t *j = json_loads((const char *)sqlite3_column_text(s, 0), 0, &je);
+		if (!json_is_object(j)) {
+			json_decref(j);
+			rc = q__error(err, Q_ESQL, "run %lld: stored summary is not a JSON object", (long long)id);
+		} else {
+			*summary = j;
+		}
+	} else if (src == SQLITE_DONE) {
+		rc = q__error(err, Q_ENOTFOUND, "run %lld: no such done run", (long long)id);
+	} else {
+		rc = step_error(q, ST_SUMMARY, src, err);
+	}
+	finish(s);
+	return rc;
+}
+
+/* The time series of a done run: 0 and *out (q_series_free), Q_ENOTFOUND
+ * (no such run or not done), Q_ESQL for stored data of the wrong shape. */
+int q_series_get(struct q_db *q, int64_t id, struct q_series **out, char *err)
+{
+	*out = NULL;
+	enum q_state st;
+	int rc = run_state(q, id, &st, err);
+	if (rc < 0)
+		return rc;
+	if (st != Q_DONE)
+		return q__error(err, Q_ENOTFOUND, "run %lld is %s: no series", (long long)id, q_state_name(st));
+	sqlite3_stmt *s = NULL;
+	if ((rc = query(q, ST_SERIES_SEL, &s, err, "i", id)) < 0)
+		return rc;
+	struct q_series *ser = q__xcalloc(1, sizeof *ser);
+	int cap = 0, src;
+	while ((src = sqlite3_step(s)) == SQLITE_ROW) {
+		const char *name = (const char *)sqlite3_column_text(s, 0);
+		const char *unit = (const char *)sqlite3_column_text(s, 1);
+		const unsigned char *data = sqlite3_column_blob(s, 2);
+		int bytes = sqlite3_column_bytes(s, 2);
+		int rows = bytes / 8;
+		if (bytes % 8 != 0 || (ser->nchannels > 0 && rows != ser->nrows)) {
+			rc = q__error(err, Q_ESQL, "run %lld: stored series channel %d has %d bytes, not %d rows",
+			              (long long)id, ser->nchannels, bytes, ser->nrows);
+			break;
+		}
+		if (ser->nchannels == cap) {
+			cap = cap ? 2 * cap : 32;
+			struct q_channel *nc = q__xcalloc((size_t)cap, sizeof *nc);
+			if (ser->nchannels > 0)
+				memcpy(nc, ser->ch, (size_t)ser->nchannels * sizeof *nc);
+			free(ser->ch);
+			ser->ch = nc;
+		}
+		struct q_channel *c = &ser->ch[ser->nchannels++];
+		ser->nrows = rows;
+		c->name = q__xstrdup(name ? name : "");
+		c->unit = q__xstrdup(unit ? unit : "");
+		c->values = rows > 0 ? q__xmalloc((size_t)rows * sizeof *c->values) : NULL;
+		if (rows > 0)
+			decode_le(data, rows, c->values);
+	}
+	if (rc >= 0 && src != SQLITE_DONE)
+		rc = step_error(q, ST_SERIES_SEL, src, err);
+	finish(s);
+	if (rc < 0) {
+		q_series_free(ser);
+		return rc;
+	}
+	*out = ser;
+	return 0;
+}
+
+/* Runs per state over all runs (batch 0) or one batch: 0 and counts[Q_*],
+ * Q_E* (an unknown batch simply counts zero). */
+int q_counts(struct q_db *q, int64_t batch, int64_t counts[Q_NSTATES], char *err)
+{
+	for (int i = 0; i < Q_NSTATES; i++)
+		counts[i] = 0;
+	sqlite3_stmt *s = NULL;
+	enum stmt_id id = batch ? ST_COUNTS_BATCH : ST_COUNTS_ALL;
+	int rc = batch ? query(q, id, &s, err, "i", batch) : query(q, id, &s, err, "");
+	if (rc < 0)
+		return rc;
+	int src;
+	while ((src = sqlite3_step(s)) == SQLITE_ROW) {
+		enum q_state st;
+		if (q_state_parse((const char *)sqlite3_column_text(s, 0), &st) != 0) {
+			rc = q__error(err, Q_ESQL, "unknown state in the database");
+			break;
+		}
+		counts[st] = sqlite3_column_int64(s, 1);
+	}
+	if (rc >= 0 && src != SQLITE_DONE)
+		rc = step_error(q, id, src, err);
+	finish(s);
+	return rc;
+}
+
+/* One batch as JSON with its counts (q.h): 0 and *batch, Q_ENOTFOUND,
+ * Q_E*. */
+int q_batch_get(struct q_db *q, int64_t id, json_t **batch, char *err)
+{
+	*batch = NULL;
+	int64_t counts[Q_NSTATES];
+	int rc = q_counts(q, id ? id : -1, counts, err);
+	if (rc < 0)
+		return rc;
+	sqlite3_stmt *s = NULL;
+	if ((rc = query(q, ST_BATCH_GET, &s, err, "i", id)) < 0)
+		return rc;
+	int src = sqlite3_step(s);
+	if (src == SQLITE_ROW) {
+		const char *kind = (const char *)sqlite3_column_text(s, 0);
+		const char *spec = (const char *)sqlite3_column_text(s, 1);
+		rc = q__batch_json(id, kind ? kind : "batch", spec, sqlite3_column_int64(s, 2), counts, batch, err);
+	} else if (src == SQLITE_DONE) {
+		rc = q__error(err, Q_ENOTFOUND, "no such batch %lld", (long long)id);
+	} else {
+		rc = step_error(q, ST_BATCH_GET, src, err);
+	}
+	finish(s);
+	return rc;
+}
+
+/* The newest change sequence number (0 before any change), or -1 when the
+ * database cannot be read. */
+int64_t q_change_seq(struct q_db *q)
+{
+	sqlite3_stmt *s = NULL;
+	if (query(q, ST_SEQ, &s, NULL, "") < 0)
+		return -1;
+	int64_t seq = sqlite3_step(s) == SQLITE_ROW ? sqlite3_column_int64(s, 0) : -1;
+	finish(s);
+	return seq;
+}
+
+/* Changes after seq, oldest first, at most limit (q.h): 0, *events (a new
+ * array) and *oldest (may be NULL); Q_EINVAL for limit < 1, Q_E*.  A
+ * "deleted" event carries the state and progress the run had. */
+int q_events_since(struct q_db *q, int64_t seq, int limit, json_t **events, int64_t *oldest, char *err)
+{
+	*events = NULL;
+	if (limit < 1)
+		return q__error(err, Q_EINVAL, "limit %d is below 1", limit);
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, ST_EVENTS, &s, err, "id", seq, limit);
+	if (rc < 0)
+		return rc;
+	json_t *arr = json_array();
+	int src;
+	while ((src = sqlite3_step(s)) == SQLITE_ROW) {
+		const char *state = (const char *)sqlite3_column_text(s, 2);
+		const char *kind = (const char *)sqlite3_column_text(s, 4);
+		json_array_append_new(arr,
+		                      q__event_json(sqlite3_column_int64(s, 0), sqlite3_column_int64(s, 1),
+		                                    state ? state : "", sqlite3_column_double(s, 3), kind ? kind : ""));
+	}
+	if (src != SQLITE_DONE)
+		rc = step_error(q, ST_EVENTS, src, err);
+	finish(s);
+	if (rc >= 0 && oldest != NULL) {
+		if ((rc = query(q, ST_OLDEST, &s, err, "")) >= 0) {
+			src = sqlite3_step(s);
+			if (src == SQLITE_ROW)
+				*oldest = sqlite3_column_int64(s, 0);
+			else
+				rc = step_error(q, ST_OLDEST, src, err);
+			finish(s);
+		}
+	}
+	if (rc < 0) {
+		json_decref(arr);
+		return rc;
+	}
+	*events = arr;
+	return 0;
+}
