@@ -257,14 +257,14 @@ static void finished(struct htd_state *st, int idx, int status)
 	}
 	const char *state;
 	int rc;
-	if (l->shutdown && bad) {
-		rc = q_requeue(st->q, l->id, 1, err);
-		state = "queued";
-		htd_log_info("run %" PRId64 ": stopped by the shutdown, queued again", l->id);
-	} else if (l->canceled && bad) {
+	if (l->canceled && bad) {
 		rc = q_finish_canceled(st->q, l->id, now_ms(), err);
 		state = "canceled";
 		htd_log_info("run %" PRId64 ": canceled after %.1f s", l->id, secs);
+	} else if (l->shutdown && bad) {
+		rc = q_requeue(st->q, l->id, 1, err);
+		state = "queued";
+		htd_log_info("run %" PRId64 ": stopped by the shutdown, queued again", l->id);
 	} else if (!bad) {
 		rc = q_finish_done(st->q, l->id, now_ms(), summary, series, err);
 		state = "done";
