@@ -49,6 +49,7 @@ for t in $(find "$BUILD/tests" -type f -perm -u+x -name 'test_*' 2>/dev/null | s
 done
 for t in tests/daemon/*.sh tests/api/*.sh; do
 	[ -f "$t" ] || continue
+	case ${t##*/} in lib*.sh) continue ;; esac # helpers sourced by the tests
 	run_one "$t" sh "$t"
 done
 
