@@ -1,0 +1,111 @@
+// lib.mjs -- what every browser test of HTAT's page shares: a real htatd on
+// 127.0.0.1 with a temporary state directory, Debian's Chromium driven by
+// playwright-core, and small API helpers.  Nothing here fakes the server.
+//
+// The build directory comes from $HTAT_BUILD (default "build", relative to
+// the repository root); Chromium from $CHROMIUM (default /usr/bin/chromium).
+
+import { spawn } from 'node:child_process';
+import { mkdtempSync, readFileSync, existsSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join, resolve, dirname } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+export const ROOT = resolve(dirname(fileURLToPath(import.meta.url)), '..', '..');
+const BUILD = resolve(ROOT, process.env.HTAT_BUILD || 'build');
+export const CHROMIUM = process.env.CHROMIUM || '/usr/bin/chromium';
+
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+// Start htatd; resolves to {url, dir, stop()}.  extra: more arguments.
+export async function startHtatd({ workers = 2, extra = [] } = {}) {
+  const dir = mkdtempSync(join(tmpdir(), 'htat-browser-'));
+  const portFile = join(dir, 'port');
+  const log = [];
+  const proc = spawn(join(BUILD, 'htatd'), [
+    '--state-dir', join(dir, 'state'), '--listen', '127.0.0.1:0', '--port-file', portFile,
+    '--workers', String(workers), '--static-dir', join(ROOT, 'static'),
+    '--models-dir', join(ROOT, 'models'), '--log-level', 'info', ...extra,
+  ], { stdio: ['ignore', 'inherit', 'pipe'] });
+  proc.stderr.on('data', (d) => log.push(String(d)));
+  let exited = null;
+  proc.on('exit', (code, sig) => { exited = { code, sig }; });
+  for (let i = 0; i < 200 && !existsSync(portFile); i++) {
+    if (exited) throw new Error(`htatd exited (${JSON.stringify(exited)}): ${log.join('')}`);
+    await sleep(50);
+  }
+  if (!existsSync(portFile)) throw new Error(`htatd did not listen within 10 s: ${log.join('')}`);
+  const port = Number(readFileSync(portFile, 'utf8').trim());
+  const url = `http://127.0.0.1:${port}`;
+  return {
+    url, dir, log,
+    async stop() {
+      if (!exited) {
+        proc.kill('SIGTERM');
+        for (let i = 0; i < 200 && !exited; i++) await sleep(50);
+        if (!exited) proc.kill('SIGKILL');
+      }
+      rmSync(dir, { recursive: true, force: true });
+    },
+  };
+}
+
+// Launch headless Chromium with the flags this closed network needs.
+export async function launchBrowser() {
+  return chromium.launch({
+    executablePath: CHROMIUM,
+    headless: true,
+    args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+      '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+  });
+}
+
+// A new page that fails the test on any request leaving 127.0.0.1 and
+// records console errors and page errors in page.htatErrors.
+export async function newPage(browser, { width = 1280, height = 800, downloads = true } = {}) {
+  const context = await browser.newContext({ viewport: { width, height }, acceptDownloads: downloads });
+  const page = await context.newPage();
+  page.htatErrors = [];
+  page.htatForeign = [];
+  page.on('pageerror', (e) => page.htatErrors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') page.htatErrors.push(m.text()); });
+  await context.route('**/*', (route) => {
+    const u = new URL(route.request().url());
+    if (u.hostname !== '127.0.0.1' && u.protocol !== 'data:' && u.protocol !== 'blob:') {
+      page.htatForeign.push(u.href);
+      return route.abort();
+    }
+    return route.continue();
+  });
+  return page;
+}
+
+// JSON API helpers against a started htatd.
+export async function api(url, path, { method = 'GET', body } = {}) {
+  const r = await fetch(url + path, {
+    method,
+    headers: body ? { 'Content-Type': 'application/json' } : {},
+    body: body ? JSON.stringify(body) : undefined,
+  });
+  const text = await r.text();
+  let json = null;
+  try { json = text ? JSON.parse(text) : null; } catch { /* not JSON */ }
+  return { status: r.status, headers: r.headers, json, text };
+}
+
+// Poll until every run of a batch is final (or timeout ms pass).
+export async function waitBatch(url, batch, timeout = 120000) {
+  const t0 = Date.now();
+  for (;;) {
+    const r = await api(url, `/api/v1/sweeps/${batch}`);
+    const c = r.json && r.json.counts;
+    if (c && c.queued === 0 && c.running === 0) return r.json;
+    if (Date.now() - t0 > timeout) throw new Error(`batch ${batch} not finished: ${JSON.stringify(c)}`);
+    await sleep(250);
+  }
+}
+
+export const quickSetup = (over = {}) => ({
+  sex: 'female', activity: 'prone', hbe: { mass_kg: 1, com_m: [0.02, 0.05, 0] }, ...over,
+});
