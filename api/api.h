@@ -32,6 +32,11 @@ struct api_hooks {
 	 * "workers" object of /healthz; may be NULL. */
 	char *(*metrics)(void *ud);
 	json_t *(*health)(void *ud);
+	/* The activity drawn in the sagittal plane (GET
+	 * /api/v1/activities/{name}/frames): new reference, or NULL with the
+	 * field and a message (*notfound = 1: no such activity). */
+	json_t *(*frames)(void *ud, const char *activity, const char *sex, const double *hbe_com_m, char *field,
+			  size_t fieldlen, int *notfound, char *err);
 };
 
 struct api_config {

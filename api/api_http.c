@@ -50,6 +50,7 @@ static const struct api_route routes[] = {
 	{"GET", "/api/v1/batches/{id}", api_sweep_get},
 	{"GET", "/api/v1/export.csv", api_export_csv_get},
 	{"GET", "/api/v1/export.xlsx", api_export_xlsx_get},
+	{"GET", "/api/v1/activities/{name}/frames", api_frames_get},
 	{"GET", "/static/vendor/chart.js", api_vendor_get},
 };
 
@@ -333,10 +334,25 @@ int api_q_error(struct api_req *r, int code, const char *err)
 	}
 }
 
-/* Match path against pattern: 1 on a match (with {id} parsed), else 0. */
-static int match(const char *pattern, const char *path, int64_t *id)
+/* Match path against pattern: 1 on a match (with {id} and {name} parsed),
+ * else 0.  A name is 1-47 of [a-z0-9_-]. */
+static int match(const char *pattern, const char *path, int64_t *id, char name[48])
 {
 	while (*pattern) {
+		if (strncmp(pattern, "{name}", 6) == 0) {
+			int n = 0;
+			while ((*path >= 'a' && *path <= 'z') || (*path >= '0' && *path <= '9') || *path == '_' ||
+			       *path == '-') {
+				if (n >= 47)
+					return 0;
+				name[n++] = *path++;
+			}
+			name[n] = '\0';
+			if (n == 0)
+				return 0;
+			pattern += 6;
+			continue;
+		}
 		if (strncmp(pattern, "{id}", 4) == 0) {
 			int64_t v = 0;
 			int n = 0;
@@ -383,11 +399,13 @@ static int dispatch(struct api_req *r)
 	int path_known = 0;
 	for (size_t i = 0; i < sizeof routes / sizeof routes[0]; i++) {
 		int64_t id = 0;
-		if (!match(routes[i].pattern, r->url, &id))
+		char name[48] = "";
+		if (!match(routes[i].pattern, r->url, &id, name))
 			continue;
 		path_known = 1;
 		if (strcmp(routes[i].method, method) == 0) {
 			r->id = id;
+			memcpy(r->name, name, sizeof r->name);
 			return routes[i].fn(r);
 		}
 		if (!strstr(allow, routes[i].method)) {

@@ -58,6 +58,7 @@ struct api_req {
 	size_t len, cap;
 	int too_big;        /* the body passed API_MAX_BODY */
 	int64_t id;         /* the {id} of the route, 0 if none */
+	char name[48];      /* the {name} of the route, "" if none */
 	struct api_sse *sse; /* set when this request became an event stream */
 	int replied;        /* a reply has been queued */
 };
@@ -121,6 +122,7 @@ int api_metrics_get(struct api_req *r);
 int api_events_get(struct api_req *r);
 int api_static_get(struct api_req *r);
 int api_vendor_get(struct api_req *r);
+int api_frames_get(struct api_req *r);
 
 /* api_misc.c: event streams */
 /* Push pending changes to every watcher (called by api_changed and on the

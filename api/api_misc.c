@@ -10,6 +10,7 @@
 #include <fcntl.h>
 #include <stdarg.h>
 #include <inttypes.h>
+#include <math.h>
 #include <microhttpd.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,6 +36,40 @@ static json_t *counts_json(const int64_t c[Q_NSTATES])
 	for (int i = 0; i < Q_NSTATES; i++)
 		json_object_set_new(o, q_state_name((enum q_state)i), json_integer(c[i]));
 	return o;
+}
+
+/* GET /api/v1/activities/{name}/frames?sex=female|male[&hbe_com_m=x,y,z] */
+int api_frames_get(struct api_req *r)
+{
+	int rv = 0;
+	static const char *const allowed[] = {"sex", "hbe_com_m", NULL};
+	if (api_query_only(r, allowed, &rv) != 0)
+		return rv;
+	const char *sex = api_query(r, "sex"), *com = api_query(r, "hbe_com_m");
+	if (!sex)
+		return api_problem(r, 400, "sex", "sex: give sex=female or sex=male");
+	double c[3];
+	if (com) {
+		char *end;
+		const char *p = com;
+		for (int i = 0; i < 3; i++) {
+			errno = 0;
+			c[i] = strtod(p, &end);
+			if (errno || end == p || !isfinite(c[i]) || fabs(c[i]) > 0.5 || (i < 2 ? *end != ',' : *end != '\0'))
+				return api_problem(r, 400, "hbe_com_m",
+						   "hbe_com_m: three numbers x,y,z in metres within +-0.5 m of the head's "
+						   "centre of mass");
+			p = end + 1;
+		}
+	}
+	char field[64] = "", err[HTD_ERR_LEN] = "";
+	int notfound = 0;
+	json_t *j = r->s->h.frames ? r->s->h.frames(r->s->h.ud, r->name, sex, com ? c : NULL, field, sizeof field,
+						    &notfound, err)
+				   : NULL;
+	if (!j)
+		return api_problem(r, notfound ? 404 : 400, field, "%s", *err ? err : "no frames");
+	return api_reply_json(r, 200, j, NULL);
 }
 
 /* GET /healthz: liveness, queue counts and version (no token needed). */

@@ -1248,3 +1248,134 @@ struct sim_table *sim_activity_derive(const char *kind, const struct sim_table *
 	sim_error(err, SIM_EINVAL, "kind: expected walk, run or prone, got '%s'", kind);
 	return NULL;
 }
+
+/* ------------------------------------------------------------------------ */
+/* frames: the activity drawn in the sagittal plane                          */
+/* ------------------------------------------------------------------------ */
+
+static int joint_of(const struct sim_model *m, int body)
+{
+	for (int j = 0; j < m->nbodies; j++)
+		if (m->joints[j].child == body)
+			return j;
+	return -1;
+}
+
+/* Frames of the activity in the sagittal plane (see sim.h). */
+int sim_activity_frames(const struct sim_model *m, const struct sim_activity *a, const double *hbe_com_m, double dt,
+			struct sim_frames **out, char *err)
+{
+	*out = NULL;
+	if (!(dt > 0) || !isfinite(dt))
+		return sim_error(err, SIM_EINVAL, "frames: dt must be positive");
+	if (hbe_com_m && !(isfinite(hbe_com_m[0]) && isfinite(hbe_com_m[1]) && isfinite(hbe_com_m[2])))
+		return sim_error(err, SIM_EINVAL, "frames: hbe_com_m must be finite");
+	/* the chain skull -> ... -> the base joint's child */
+	int chain[64], nchain = 0;
+	const int base_child = m->joints[m->base_joint].child;
+	for (int b = m->head_body; b >= 0 && nchain < 64;) {
+		chain[nchain++] = b;
+		if (b == base_child)
+			break;
+		int j = joint_of(m, b);
+		b = j >= 0 ? m->joints[j].parent : -1;
+	}
+	if (nchain == 0 || chain[nchain - 1] != base_child)
+		return sim_error(err, SIM_EINVAL, "frames: no chain of bodies from the skull to the base joint");
+	const double t0 = sim_activity_t0(a), t1 = sim_activity_t1(a);
+	const int nframes = (int)floor((t1 - t0) / dt + 1e-9) + 1;
+	const int npoints = 1 + (nchain - 1) + 1 + 1 + (hbe_com_m ? 1 : 0);
+	if (nframes < 1 || nframes > 100000)
+		return sim_error(err, SIM_EINVAL, "frames: %d frames is out of range", nframes);
+	struct sim_frames *f = calloc(1, sizeof *f);
+	double(*R)[9] = malloc((size_t)m->nbodies * sizeof *R);
+	double(*p)[3] = malloc((size_t)m->nbodies * sizeof *p);
+	if (f) {
+		f->names = calloc((size_t)npoints, sizeof *f->names);
+		f->xy = malloc((size_t)nframes * (size_t)npoints * 2 * sizeof *f->xy);
+	}
+	if (!f || !f->names || !f->xy || !R || !p) {
+		sim_frames_free(f);
+		free(R);
+		free(p);
+		return sim_error(err, SIM_ENOMEM, "frames: out of memory");
+	}
+	f->nframes = nframes;
+	f->npoints = npoints;
+	f->dt = dt;
+	int k = 0;
+	snprintf(f->names[k++], SIM_NAME_LEN, "T1");
+	for (int c = nchain - 1; c >= 1; c--) {
+		const char *bn = m->bodies[chain[c]].name;
+		if (strncmp(bn, "cerv", 4) == 0 && bn[4])
+			snprintf(f->names[k++], SIM_NAME_LEN, "C%s", bn + 4);
+		else
+			snprintf(f->names[k++], SIM_NAME_LEN, "%s", bn);
+	}
+	snprintf(f->names[k++], SIM_NAME_LEN, "C0");
+	snprintf(f->names[k++], SIM_NAME_LEN, "head");
+	if (hbe_com_m)
+		snprintf(f->names[k++], SIM_NAME_LEN, "hbe");
+
+	const struct sim_joint *bj = &m->joints[m->base_joint];
+	const int sk = m->head_body;
+	for (int i = 0; i < nframes; i++) {
+		double t = t0 + i * dt, q[SIM_MAX_COORDS] = {0}, tq[6], Rt[9];
+		if (t > t1)
+			t = t1;
+		sim_activity_eval(a, t, q, NULL, NULL);
+		sim_activity_torso(t, tq, NULL, NULL, (void *)a);
+		zxy_matrix(tq[0], tq[1], tq[2], Rt);
+		sim_model_pose(m, q, R, p);
+		double pts[80][3];
+		int n = 0;
+		/* a point x in body b's frame, in the model's root frame */
+		const double *loc;
+#define BODY_POINT(b, x)                                                                                      \
+	do {                                                                                                  \
+		for (int a_ = 0; a_ < 3; a_++)                                                                \
+			pts[n][a_] = p[b][a_] + R[b][3 * a_] * (x)[0] + R[b][3 * a_ + 1] * (x)[1] +           \
+				     R[b][3 * a_ + 2] * (x)[2];                                               \
+		n++;                                                                                          \
+	} while (0)
+		loc = bj->child_loc;
+		BODY_POINT(bj->child, loc);
+		for (int c = nchain - 1; c >= 1; c--) {
+			const double zero[3] = {0, 0, 0};
+			BODY_POINT(chain[c], zero);
+		}
+		int sj = joint_of(m, sk);
+		loc = sj >= 0 ? m->joints[sj].child_loc : (const double[3]){0, 0, 0};
+		BODY_POINT(sk, loc);
+		BODY_POINT(sk, m->bodies[sk].com);
+		if (hbe_com_m) {
+			double x[3];
+			for (int a_ = 0; a_ < 3; a_++)
+				x[a_] = m->bodies[sk].com[a_] + hbe_com_m[a_];
+			BODY_POINT(sk, x);
+		}
+#undef BODY_POINT
+		for (int j = 0; j < npoints; j++) {
+			double g[3];
+			for (int a_ = 0; a_ < 3; a_++)
+				g[a_] = tq[3 + a_] + Rt[3 * a_] * pts[j][0] + Rt[3 * a_ + 1] * pts[j][1] +
+					Rt[3 * a_ + 2] * pts[j][2];
+			f->xy[((size_t)i * (size_t)npoints + (size_t)j) * 2] = g[0];
+			f->xy[((size_t)i * (size_t)npoints + (size_t)j) * 2 + 1] = g[1];
+		}
+	}
+	free(R);
+	free(p);
+	*out = f;
+	return 0;
+}
+
+/* Free frames; NULL is a no-op. */
+void sim_frames_free(struct sim_frames *f)
+{
+	if (!f)
+		return;
+	free(f->names);
+	free(f->xy);
+	free(f);
+}

@@ -531,6 +531,23 @@ void sim_activity_eval(const struct sim_activity *a, double t, double *q, double
 /* The torso's pose, rate and acceleration; signature of sim_torso_fn with
  * ud = the activity, so it can be passed to sim_mbs_set_torso(). */
 void sim_activity_torso(double t, double q[6], double qd[6], double qdd[6], void *ud);
+/* The activity drawn in the sagittal plane, for the page's animation:
+ * every dt seconds from t0 to t1, the ground x (anterior) and y (superior)
+ * of points named "T1" (the T1-C7 joint centre), one per body of the chain
+ * from the base joint to the skull by the body's name ("cerv7" -> "C7"),
+ * "C0" (the skull's joint centre), "head" (the skull's centre of mass) and,
+ * when hbe_com_m is not NULL, "hbe" (head + hbe_com_m in the skull frame).
+ * Computed with the model's forward kinematics (sim_model_pose) under the
+ * activity's torso pose. */
+struct sim_frames {
+	int nframes, npoints;
+	double dt;                      /* s */
+	char (*names)[SIM_NAME_LEN];    /* npoints */
+	double *xy;                     /* nframes x npoints x {x, y}, m */
+};
+int sim_activity_frames(const struct sim_model *m, const struct sim_activity *a, const double *hbe_com_m, double dt,
+			struct sim_frames **out, char *err);
+void sim_frames_free(struct sim_frames *f);
 /* A 4th-order Butterworth low-pass as two biquads (bilinear transform,
  * pre-warped): sos = {b0 b1 b2 a1 a2} x 2. */
 int sim_butter4_design(double fc_hz, double fs_hz, double sos[10], char *err);

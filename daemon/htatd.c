@@ -130,6 +130,13 @@ static void hook_cancel(void *ud, int64_t id)
 		     rc == 0 ? "" : " (already gone)");
 }
 
+static json_t *hook_frames(void *ud, const char *activity, const char *sex, const double *hbe_com_m, char *field,
+			   size_t fieldlen, int *notfound, char *err)
+{
+	struct htd_state *st = ud;
+	return htd_models_frames(st->models, activity, sex, hbe_com_m, field, fieldlen, notfound, err);
+}
+
 static char *hook_metrics(void *ud)
 {
 	struct htd_state *st = ud;
@@ -590,7 +597,8 @@ int main(int argc, char **argv)
 	if (st.sigfd < 0)
 		htd_fatal("signalfd");
 
-	struct api_hooks hooks = {&st, hook_check, hook_options, hook_queued, hook_cancel, hook_metrics, hook_health};
+	struct api_hooks hooks = {&st,		 hook_check,  hook_options, hook_queued,
+				  hook_cancel, hook_metrics, hook_health,  hook_frames};
 	struct api_config acfg = {
 		.addr = st.cfg.listen_addr,
 		.port = st.cfg.port,

@@ -102,5 +102,12 @@ int htd_models_check(struct htd_models *m, json_t *setup, char **canonical, char
 		     size_t fieldlen, char *err);
 /* The body of GET /api/v1/options (new reference). */
 json_t *htd_models_options(struct htd_models *m);
+/* GET /api/v1/activities/{name}/frames: the built-in activity drawn in the
+ * sagittal plane for a sex's subject, at 30 frames/s, with the HBE's centre
+ * of mass when hbe_com_m is not NULL (new reference).  NULL with the
+ * offending field ("name", "sex") and a message; *notfound = 1 when the
+ * activity does not exist. */
+json_t *htd_models_frames(struct htd_models *m, const char *activity, const char *sex, const double *hbe_com_m,
+			  char *field, size_t fieldlen, int *notfound, char *err);
 
 #endif

@@ -20,6 +20,9 @@ struct htd_models {
 	struct sim_subject *subjects; /* models/subjects.json */
 	int nsubjects;
 	json_t *strength_fraction; /* fatigue level -> fraction of baseline strength */
+	char dir[PATH_MAX];        /* models_dir */
+	struct sim_prepared drawn[2][8]; /* [sex][activity]: loaded on first use, for frames */
+	int drawn_ok[2][8];
 };
 
 /* Load the presets, subjects and fatigue levels of models_dir. */
@@ -27,6 +30,7 @@ struct htd_models *htd_models_load(const char *dir, char *err)
 {
 	char path[PATH_MAX], e[SIM_ERR_LEN];
 	struct htd_models *m = htd_xcalloc(1, sizeof *m);
+	snprintf(m->dir, sizeof m->dir, "%s", dir);
 	snprintf(path, sizeof path, "%s/hbe.json", dir);
 	if (sim_hbe_presets_load(path, &m->presets, &m->npresets, e) != 0) {
 		snprintf(err, HTD_ERR_LEN, "%s", e);
@@ -58,6 +62,10 @@ void htd_models_free(struct htd_models *m)
 {
 	if (!m)
 		return;
+	for (int i = 0; i < 2; i++)
+		for (int k = 0; k < 8; k++)
+			if (m->drawn_ok[i][k])
+				sim_prepared_close(&m->drawn[i][k]);
 	free(m->presets);
 	free(m->subjects);
 	json_decref(m->strength_fraction);
@@ -174,4 +182,63 @@ json_t *htd_models_options(struct htd_models *m)
 	return json_pack("{s:o, s:o, s:o, s:o, s:o, s:{s:i, s:i}}", "sexes", sexes, "activities", acts,
 			 "fatigue_levels", levels, "hbe_presets", presets, "fields", fields, "limits", "batch_max",
 			 10000, "body_max_bytes", 1 << 20);
+}
+
+/* The activity drawn for a subject (see htd.h); the subject's model and
+ * activity are prepared once and kept. */
+json_t *htd_models_frames(struct htd_models *m, const char *activity, const char *sex, const double *hbe_com_m,
+			  char *field, size_t fieldlen, int *notfound, char *err)
+{
+	*notfound = 0;
+	int ai = -1;
+	for (int i = 0; sim_activity_names[i] && i < 8; i++)
+		if (strcmp(sim_activity_names[i], activity) == 0)
+			ai = i;
+	if (ai < 0) {
+		*notfound = 1;
+		snprintf(field, fieldlen, "name");
+		snprintf(err, HTD_ERR_LEN, "no built-in activity '%.48s'", activity);
+		return NULL;
+	}
+	enum sim_sex sx;
+	if (!sex || sim_sex_parse(sex, &sx) != 0) {
+		snprintf(field, fieldlen, "sex");
+		snprintf(err, HTD_ERR_LEN, "sex: must be female or male");
+		return NULL;
+	}
+	char e[SIM_ERR_LEN];
+	if (!m->drawn_ok[sx][ai]) {
+		struct sim_setup s = {.sex = sx, .strength_percentile = 50, .fatigue = SIM_FATIGUE_NONE};
+		snprintf(s.activity, sizeof s.activity, "%s", activity);
+		if (sim_prepare(m->dir, &s, NULL, NULL, &m->drawn[sx][ai], e) != 0) {
+			snprintf(field, fieldlen, "name");
+			snprintf(err, HTD_ERR_LEN, "%s", e);
+			return NULL;
+		}
+		m->drawn_ok[sx][ai] = 1;
+	}
+	const struct sim_prepared *pp = &m->drawn[sx][ai];
+	struct sim_frames *f;
+	if (sim_activity_frames(pp->model, pp->activity, hbe_com_m, 1.0 / 30, &f, e) != 0) {
+		snprintf(field, fieldlen, "hbe_com_m");
+		snprintf(err, HTD_ERR_LEN, "%s", e);
+		return NULL;
+	}
+	json_t *names = json_array(), *frames = json_array();
+	for (int j = 0; j < f->npoints; j++)
+		json_array_append_new(names, json_string(f->names[j]));
+	for (int i = 0; i < f->nframes; i++) {
+		json_t *pts = json_array();
+		for (int j = 0; j < f->npoints; j++) {
+			const double *xy = &f->xy[((size_t)i * (size_t)f->npoints + (size_t)j) * 2];
+			json_array_append_new(pts, json_pack("[ff]", xy[0], xy[1]));
+		}
+		json_array_append_new(frames, json_pack("{s:f, s:o}", "t", i * f->dt, "xy", pts));
+	}
+	json_t *out = json_pack("{s:s, s:s, s:s, s:f, s:f, s:s, s:o, s:o}", "activity", activity, "sex",
+				sim_sex_name(sx), "subject", pp->subject.id, "stature_m", pp->subject.stature_m, "dt_s",
+				f->dt, "frame", "ground: x anterior (direction of travel), y superior; metres",
+				"points", names, "frames", frames);
+	sim_frames_free(f);
+	return out;
 }
