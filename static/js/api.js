@@ -1,0 +1,106 @@
+// api.js -- the page's one way to talk to htatd's API v1 (same origin).
+// Every call returns parsed JSON or throws an ApiError that carries the
+// problem+json body (status, detail, errors[{field, message}]), so forms
+// can point at the field that was refused.  Nothing here touches the DOM.
+
+export class ApiError extends Error {
+  constructor(status, problem) {
+    super((problem && problem.detail) || `HTTP ${status}`);
+    this.status = status;
+    this.problem = problem || {};
+    this.field = problem && problem.errors && problem.errors[0] ? problem.errors[0].field : null;
+  }
+}
+
+async function request(method, path, body, headers = {}) {
+  const opts = { method, headers: { Accept: 'application/json', ...headers } };
+  if (body !== undefined) {
+    opts.headers['Content-Type'] = 'application/json';
+    opts.body = JSON.stringify(body);
+  }
+  const r = await fetch(path, opts);
+  const text = await r.text();
+  let json = null;
+  if (text) {
+    try { json = JSON.parse(text); } catch { json = null; }
+  }
+  if (!r.ok) throw new ApiError(r.status, json);
+  return json;
+}
+
+export const getJSON = (path) => request('GET', path);
+export const postJSON = (path, body, headers) => request('POST', path, body, headers);
+export const del = (path) => request('DELETE', path);
+
+export const options = () => getJSON('/api/v1/options');
+export const getRun = (id) => getJSON(`/api/v1/simulations/${id}`);
+export const submitRun = (setup) => postJSON('/api/v1/simulations', setup);
+export const submitSweep = (sweep) => postJSON('/api/v1/sweeps', sweep);
+export const getSweep = (id) => getJSON(`/api/v1/sweeps/${id}`);
+export const cancelRun = (id) => postJSON(`/api/v1/simulations/${id}/cancel`);
+export const retryRun = (id) => postJSON(`/api/v1/simulations/${id}/retry`);
+export const series = (id) => getJSON(`/api/v1/simulations/${id}/series`);
+export const frames = (activity, sex, com) =>
+  getJSON(`/api/v1/activities/${encodeURIComponent(activity)}/frames?sex=${encodeURIComponent(sex)}` +
+    (com ? `&hbe_com_m=${com.map(Number).join(',')}` : ''));
+
+// Every run matching a query (e.g. {state: 'done', batch: 3}), following
+// next_cursor; at most max runs.
+export async function listRuns(query = {}, max = 10000) {
+  const out = [];
+  let cursor = null;
+  for (;;) {
+    const q = new URLSearchParams({ limit: '1000', ...query });
+    if (cursor) q.set('cursor', cursor);
+    const page = await getJSON(`/api/v1/simulations?${q}`);
+    out.push(...page.simulations);
+    cursor = page.next_cursor;
+    if (!cursor || out.length >= max) return out;
+  }
+}
+
+export const exportUrl = (kind, ids) => `/api/v1/export.${kind}?ids=${ids.join(',')}`;
+
+// Watch queue changes: calls onChange(event) for every change (event:
+// {seq, id, state, progress, kind}) and onReset() when changes were missed.
+// Uses server-sent events; when they fail, polls the list every 2 s and
+// calls onReset() each time.  Returns a function that stops watching.
+export function watch(onChange, onReset) {
+  let es = null, timer = null, stopped = false;
+  const poll = () => {
+    if (stopped) return;
+    onReset();
+    timer = setTimeout(poll, 2000);
+  };
+  if (typeof EventSource !== 'undefined') {
+    es = new EventSource('/api/v1/events');
+    es.addEventListener('run', (e) => {
+      try { onChange(JSON.parse(e.data)); } catch { /* ignore a bad event */ }
+    });
+    es.addEventListener('reset', () => onReset());
+    es.addEventListener('hello', () => onReset());
+    es.onerror = () => {
+      if (es.readyState === EventSource.CLOSED && !timer) poll();
+    };
+  } else {
+    poll();
+  }
+  return () => {
+    stopped = true;
+    if (es) es.close();
+    if (timer) clearTimeout(timer);
+  };
+}
+
+// Small formatters shared by the pages.
+export const fmtTime = (iso) => (iso ? new Date(iso).toLocaleString() : '—');
+export const fmtNum = (x, digits = 1) => (typeof x === 'number' && isFinite(x) ? x.toFixed(digits) : '—');
+
+// One line describing a setup: "female · walk · 2.0 kg at (4.0, 5.0, 0.0) cm · P50 · none".
+export function setupSummary(s) {
+  if (!s) return '';
+  const h = s.hbe || {};
+  const hbe = h.preset ? `${h.preset} (${fmtNum(h.mass_kg, 2)} kg)` :
+    (h.mass_kg ? `${fmtNum(h.mass_kg, 2)} kg at (${(h.com_m || []).map((v) => fmtNum(v * 100, 1)).join(', ')}) cm` : 'no HBE');
+  return `${s.sex} · ${s.activity} · ${hbe} · P${fmtNum(s.strength_percentile, 0)} · ${s.fatigue}`;
+}
