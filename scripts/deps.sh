@@ -8,7 +8,7 @@ set -eu
 BUILD_PKGS="gcc g++ make pkg-config libsimbody-dev libjansson-dev libxml2-dev \
 libglpk-dev libnlopt-dev libgsl-dev libsundials-dev libsqlite3-dev libmicrohttpd-dev \
 libxlsxwriter-dev libjs-chart.js"
-TEST_PKGS="libcmocka-dev jq curl sqlite3 python3 python3-openpyxl procps bash wrk"
+TEST_PKGS="libcmocka-dev jq curl sqlite3 python3 python3-openpyxl procps bash wrk chromium"
 
 case "${1:-test}" in
 build) want="$BUILD_PKGS" ;;

@@ -53,6 +53,12 @@ for t in tests/daemon/*.sh tests/api/*.sh; do
 	run_one "$t" sh "$t"
 done
 
+# Browser tests (tests/browser/run.sh): Node's test runner with
+# playwright-core driving Debian's Chromium against a real htatd.
+if ls tests/browser/*.test.mjs >/dev/null 2>&1; then
+	run_one tests/browser sh tests/browser/run.sh "$BUILD"
+fi
+
 if [ "$skip" -gt 0 ]; then
 	echo "$pass passed, $fail failed, $skip skipped"
 else
