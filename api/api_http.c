@@ -21,39 +21,6 @@
 #include "api_int.h"
 #include "htd.h"
 
-typedef int (*api_handler)(struct api_req *r);
-
-struct api_route {
-	const char *method;  /* GET, POST, DELETE */
-	const char *pattern; /* "/api/v1/simulations/{id}/cancel" */
-	api_handler fn;
-};
-
-/* Every route of version 1 (DESIGN.md §5); anything else under /api/ is
- * 404, anything else at all is a static file. */
-static const struct api_route routes[] = {
-	{"GET", "/healthz", api_healthz_get},
-	{"GET", "/metrics", api_metrics_get},
-	{"GET", "/api/v1/options", api_options_get},
-	{"GET", "/api/v1/events", api_events_get},
-	{"GET", "/api/v1/simulations", api_sims_list},
-	{"POST", "/api/v1/simulations", api_sims_post},
-	{"GET", "/api/v1/simulations/{id}", api_sim_get},
-	{"DELETE", "/api/v1/simulations/{id}", api_sim_delete},
-	{"POST", "/api/v1/simulations/{id}/cancel", api_sim_cancel},
-	{"POST", "/api/v1/simulations/{id}/retry", api_sim_retry},
-	{"GET", "/api/v1/simulations/{id}/series", api_sim_series},
-	{"GET", "/api/v1/simulations/{id}/series.csv", api_sim_series_csv},
-	{"GET", "/api/v1/simulations/{id}/series.sto", api_sim_series_sto},
-	{"POST", "/api/v1/sweeps", api_sweeps_post},
-	{"GET", "/api/v1/sweeps/{id}", api_sweep_get},
-	{"GET", "/api/v1/batches/{id}", api_sweep_get},
-	{"GET", "/api/v1/export.csv", api_export_csv_get},
-	{"GET", "/api/v1/export.xlsx", api_export_xlsx_get},
-	{"GET", "/api/v1/activities/{name}/frames", api_frames_get},
-	{"GET", "/static/vendor/chart.js", api_vendor_get},
-};
-
 /* Milliseconds since the epoch. */
 int64_t api_now_ms(void)
 {
@@ -334,46 +301,6 @@ int api_q_error(struct api_req *r, int code, const char *err)
 	}
 }
 
-/* Match path against pattern: 1 on a match (with {id} and {name} parsed),
- * else 0.  A name is 1-47 of [a-z0-9_-]. */
-static int match(const char *pattern, const char *path, int64_t *id, char name[48])
-{
-	while (*pattern) {
-		if (strncmp(pattern, "{name}", 6) == 0) {
-			int n = 0;
-			while ((*path >= 'a' && *path <= 'z') || (*path >= '0' && *path <= '9') || *path == '_' ||
-			       *path == '-') {
-				if (n >= 47)
-					return 0;
-				name[n++] = *path++;
-			}
-			name[n] = '\0';
-			if (n == 0)
-				return 0;
-			pattern += 6;
-			continue;
-		}
-		if (strncmp(pattern, "{id}", 4) == 0) {
-			int64_t v = 0;
-			int n = 0;
-			while (*path >= '0' && *path <= '9') {
-				if (v > (INT64_C(1) << 53) / 10)
-					return 0;
-				v = v * 10 + (*path++ - '0');
-				n++;
-			}
-			if (n == 0 || v <= 0)
-				return 0;
-			*id = v;
-			pattern += 4;
-			continue;
-		}
-		if (*pattern++ != *path++)
-			return 0;
-	}
-	return *path == '\0';
-}
-
 static int token_ok(struct api_req *r)
 {
 	const char *tok = r->s->cfg.token;
@@ -396,25 +323,15 @@ static int dispatch(struct api_req *r)
 	if (strcmp(r->url, "/healthz") != 0 && !token_ok(r))
 		return api_problem(r, 401, NULL, "a valid bearer token is required (Authorization: Bearer ...)");
 	char allow[64] = "";
-	int path_known = 0;
-	for (size_t i = 0; i < sizeof routes / sizeof routes[0]; i++) {
-		int64_t id = 0;
-		char name[48] = "";
-		if (!match(routes[i].pattern, r->url, &id, name))
-			continue;
-		path_known = 1;
-		if (strcmp(routes[i].method, method) == 0) {
-			r->id = id;
-			memcpy(r->name, name, sizeof r->name);
-			return routes[i].fn(r);
-		}
-		if (!strstr(allow, routes[i].method)) {
-			if (*allow)
-				strcat(allow, ", ");
-			strcat(allow, routes[i].method);
-		}
+	int64_t id = 0;
+	char name[48] = "";
+	int k = api_route_lookup(method, r->url, &id, name, allow, sizeof allow);
+	if (k >= 0) {
+		r->id = id;
+		memcpy(r->name, name, sizeof r->name);
+		return api_route_handler(k)(r);
 	}
-	if (path_known) {
+	if (k == API_ROUTE_METHOD) {
 		char detail[160];
 		snprintf(detail, sizeof detail, "%.16s is not allowed here (allowed: %s)", r->method, allow);
 		return problem(r, 405, NULL, allow, detail);

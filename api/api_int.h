@@ -100,6 +100,21 @@ int api__reply_created(struct api_req *r, const char *location, char *json_text,
 int api_q_error(struct api_req *r, int code, const char *err);
 
 /* ------------------------------------------------------------------------ */
+/* api_route.c -- the route table, path matching and query-value parsers     */
+/* ------------------------------------------------------------------------ */
+
+typedef int (*api_handler)(struct api_req *r);
+#define API_ROUTE_NONE (-1)   /* no route has the path */
+#define API_ROUTE_METHOD (-2) /* routes have the path, not the method */
+
+int api_route_lookup(const char *method, const char *path, int64_t *id, char name[48], char *allow, size_t allowlen);
+api_handler api_route_handler(int k);
+/* A whole decimal integer in lo..hi: 0, or -1. */
+int api_parse_i64(const char *s, int64_t lo, int64_t hi, int64_t *out);
+int api_parse_ids(const char *s, int64_t **out, int *n, int max);
+int api_parse_states(const char *s, unsigned *mask, char *bad, size_t badlen);
+
+/* ------------------------------------------------------------------------ */
 /* api_sims.c, api_misc.c -- the handlers of the route table                 */
 /* ------------------------------------------------------------------------ */
 

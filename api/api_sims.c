@@ -311,54 +311,6 @@ int api_sweeps_post(struct api_req *r)
 	return rv;
 }
 
-static int parse_i64(const char *s, int64_t lo, int64_t hi, int64_t *out)
-{
-	char *end;
-	errno = 0;
-	long long v = strtoll(s, &end, 10);
-	if (errno || end == s || *end || v < lo || v > hi)
-		return -1;
-	*out = v;
-	return 0;
-}
-
-/* "1,2,3" into a heap array of ids (at most max). */
-static int parse_ids(const char *s, int64_t **out, int *n, int max)
-{
-	int cap = 16, k = 0;
-	int64_t *ids = htd_xmalloc((size_t)cap * sizeof *ids);
-	const char *p = s;
-	while (*p) {
-		const char *comma = strchr(p, ',');
-		size_t len = comma ? (size_t)(comma - p) : strlen(p);
-		char tok[24];
-		if (len == 0 || len >= sizeof tok || k >= max)
-			goto bad;
-		memcpy(tok, p, len);
-		tok[len] = '\0';
-		if (k == cap) {
-			cap *= 2;
-			ids = htd_xrealloc(ids, (size_t)cap * sizeof *ids);
-		}
-		if (parse_i64(tok, 1, INT64_C(1) << 53, &ids[k]) != 0)
-			goto bad;
-		k++;
-		p += len;
-		if (*p == ',')
-			p++;
-		if (comma && !*p)
-			goto bad;
-	}
-	if (k == 0)
-		goto bad;
-	*out = ids;
-	*n = k;
-	return 0;
-bad:
-	free(ids);
-	return -1;
-}
-
 /* GET /api/v1/simulations?state=&batch=&limit=&cursor=&ids=&order= */
 int api_sims_list(struct api_req *r)
 {
@@ -369,32 +321,26 @@ int api_sims_list(struct api_req *r)
 	struct q_filter f = {.limit = 100};
 	const char *v;
 	if ((v = api_query(r, "state")) != NULL) {
-		char buf[128];
-		snprintf(buf, sizeof buf, "%s", v);
-		for (char *save, *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
-			enum q_state st;
-			if (q_state_parse(t, &st) != 0)
-				return api_problem(r, 400, "state",
-						   "state: '%.32s' is not one of queued, running, done, failed, canceled",
-						   t);
-			f.states |= 1u << st;
-		}
-		if (!f.states)
-			return api_problem(r, 400, "state", "state: give one or more states, comma-separated");
+		char bad[40] = "";
+		if (api_parse_states(v, &f.states, bad, sizeof bad) != 0)
+			return api_problem(r, 400, "state",
+					   "state: '%s' is not a comma-separated list of queued, running, done, failed, "
+					   "canceled",
+					   bad);
 	}
 	int64_t x;
 	if ((v = api_query(r, "batch")) != NULL) {
-		if (parse_i64(v, 1, INT64_C(1) << 53, &x) != 0)
+		if (api_parse_i64(v, 1, INT64_C(1) << 53, &x) != 0)
 			return api_problem(r, 400, "batch", "batch: must be a batch id");
 		f.batch = x;
 	}
 	if ((v = api_query(r, "limit")) != NULL) {
-		if (parse_i64(v, 1, 1000, &x) != 0)
+		if (api_parse_i64(v, 1, 1000, &x) != 0)
 			return api_problem(r, 400, "limit", "limit: must be an integer from 1 to 1000");
 		f.limit = (int)x;
 	}
 	if ((v = api_query(r, "cursor")) != NULL) {
-		if (parse_i64(v, 1, INT64_C(1) << 53, &x) != 0)
+		if (api_parse_i64(v, 1, INT64_C(1) << 53, &x) != 0)
 			return api_problem(r, 400, "cursor", "cursor: must be a next_cursor of an earlier page");
 		f.before = x;
 	}
@@ -406,7 +352,7 @@ int api_sims_list(struct api_req *r)
 	}
 	int64_t *ids = NULL;
 	if ((v = api_query(r, "ids")) != NULL) {
-		if (parse_ids(v, &ids, &f.n_ids, 1000) != 0)
+		if (api_parse_ids(v, &ids, &f.n_ids, 1000) != 0)
 			return api_problem(r, 400, "ids", "ids: must be 1 to 1000 run ids, comma-separated");
 		f.ids = ids;
 	}
@@ -702,11 +648,11 @@ static int export_runs(struct api_req *r, json_t **runs, int *rv)
 	}
 	int64_t *ids = NULL, batch = 0;
 	int n = 0;
-	if (ids_s && parse_ids(ids_s, &ids, &n, API_MAX_BATCH) != 0) {
+	if (ids_s && api_parse_ids(ids_s, &ids, &n, API_MAX_BATCH) != 0) {
 		*rv = api_problem(r, 400, "ids", "ids: must be 1 to %d run ids, comma-separated", API_MAX_BATCH);
 		return -1;
 	}
-	if (batch_s && parse_i64(batch_s, 1, INT64_C(1) << 53, &batch) != 0) {
+	if (batch_s && api_parse_i64(batch_s, 1, INT64_C(1) << 53, &batch) != 0) {
 		*rv = api_problem(r, 400, "batch", "batch: must be a batch id");
 		return -1;
 	}
