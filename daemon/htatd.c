@@ -268,7 +268,7 @@ static void finished(struct htd_state *st, int idx, int status)
 		rc = q_finish_canceled(st->q, l->id, now_ms(), err);
 		state = "canceled";
 		htd_log_info("run %" PRId64 ": canceled after %.1f s", l->id, secs);
-	} else if (l->shutdown && bad) {
+	} else if (l->shutdown && !l->timed_out && bad) {
 		rc = q_requeue(st->q, l->id, 1, err);
 		state = "queued";
 		htd_log_info("run %" PRId64 ": stopped by the shutdown, queued again", l->id);
@@ -346,7 +346,9 @@ static void timers(struct htd_state *st)
 				     st->cfg.run_timeout_s);
 			wk_signal(l->w, SIGTERM);
 		}
-		if (st->draining && !l->shutdown && t >= st->drain_deadline) {
+		/* a canceled or timed-out run is already being stopped: it keeps
+		 * that ending, the drain does not turn it into a requeue */
+		if (st->draining && !l->shutdown && !l->canceled && !l->timed_out && t >= st->drain_deadline) {
 			l->shutdown = 1;
 			if (!l->kill_at)
 				l->kill_at = t + (st->cfg.cancel_grace_s < 5 ? st->cfg.cancel_grace_s : 5);
