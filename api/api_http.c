@@ -509,24 +509,44 @@ int api_timeout_ms(const struct api_server *s)
 	return keep;
 }
 
-/* Serve whatever is ready, and keep event streams alive. */
-void api_run(struct api_server *s)
+/* Run libmicrohttpd; wakes of event streams asked for during it (from a
+ * handler) are done after it returns, never from inside a callback. */
+static void run_mhd(struct api_server *s)
 {
-	MHD_run(s->d);
-	if (s->nsse && api_now_ms() - s->last_keepalive_ms >= 15000) {
-		s->last_keepalive_ms = api_now_ms();
-		api__sse_wake(s);
+	for (int i = 0; i < 4; i++) {
+		s->in_run = 1;
 		MHD_run(s->d);
+		s->in_run = 0;
+		if (!s->wake_pending)
+			return;
+		s->wake_pending = 0;
+		api__sse_wake(s);
 	}
 }
 
-/* The queue changed: push it to event-stream watchers. */
+/* Serve whatever is ready, and keep event streams alive. */
+void api_run(struct api_server *s)
+{
+	if (s->nsse && api_now_ms() - s->last_keepalive_ms >= 15000) {
+		s->last_keepalive_ms = api_now_ms();
+		api__sse_wake(s);
+	}
+	run_mhd(s);
+}
+
+/* The queue changed: push it to event-stream watchers (at once when
+ * called from the daemon's loop, after the current request when called
+ * from a handler). */
 void api_changed(struct api_server *s)
 {
-	if (s->nsse) {
-		api__sse_wake(s);
-		MHD_run(s->d);
+	if (!s->nsse)
+		return;
+	if (s->in_run) {
+		s->wake_pending = 1;
+		return;
 	}
+	api__sse_wake(s);
+	run_mhd(s);
 }
 
 void api_set_draining(struct api_server *s, int draining)

@@ -40,6 +40,8 @@ struct api_server {
 	struct api_sse *sse;       /* event-stream watchers (a list) */
 	int nsse;                  /* how many */
 	int64_t last_keepalive_ms; /* last ": keepalive" sent to watchers */
+	int in_run;                /* inside MHD_run: handlers are running */
+	int wake_pending;          /* a change came in during MHD_run */
 	uint64_t http_count[600];  /* replies by status code */
 	struct {
 		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
