@@ -64,6 +64,9 @@ int wk_signal(struct wk_worker *w, int sig);
  * or "oom" when it knows better. */
 struct q_series;
 int wk_outcome(const struct wk_worker *w, int status, json_t **summary, struct q_series **series, json_t **error);
+/* The same for a run that ran in dir without being a child of this
+ * process (a Slurm job): status is built like waitpid's (W_EXITCODE). */
+int wk_outcome_dir(const char *dir, int status, json_t **summary, struct q_series **series, json_t **error);
 /* Parse a series.csv written by htat-sim run (header of names with the
  * unit as suffix: _s, _rad, _deg, _N, _Nm, none = "1").  0 or -EINVAL/-EIO. */
 int wk_series_load(const char *path, struct q_series **out, char *err);

@@ -274,15 +274,31 @@ static int load_results(const char *dir, json_t **summary, struct q_series **ser
  * -ENOMEM when the error object cannot be built. */
 int wk_outcome(const struct wk_worker *w, int status, json_t **summary, struct q_series **series, json_t **error)
 {
+	if (w == NULL) {
+		if (summary)
+			*summary = NULL;
+		if (series)
+			*series = NULL;
+		if (error)
+			*error = NULL;
+		return -EINVAL;
+	}
+	return wk_outcome_dir(wk_dir(w), status, summary, series, error);
+}
+
+/* The outcome of a run that ran in dir and ended with a waitpid-style
+ * status (for workers that were not this process's children, e.g. Slurm
+ * jobs); the same results as wk_outcome. */
+int wk_outcome_dir(const char *dir, int status, json_t **summary, struct q_series **series, json_t **error)
+{
 	if (summary)
 		*summary = NULL;
 	if (series)
 		*series = NULL;
 	if (error)
 		*error = NULL;
-	if (w == NULL || summary == NULL || series == NULL || error == NULL)
+	if (dir == NULL || summary == NULL || series == NULL || error == NULL)
 		return -EINVAL;
-	const char *dir = wk_dir(w);
 	char msg[WK_ERR_LEN + 64], line[200];
 	json_t *e = json_object();
 	if (e == NULL)
