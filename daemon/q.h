@@ -117,6 +117,19 @@ struct q_claimed {
 int q_claim(struct q_db *q, int64_t now_ms, struct q_claimed *out, char *err);
 /* Record the worker's pid (0 clears it). */
 int q_set_pid(struct q_db *q, int64_t id, int pid, char *err);
+/* Record the Slurm job id of a running run (NULL clears it). */
+int q_set_job(struct q_db *q, int64_t id, const char *job_id, char *err);
+
+struct q_job {
+	int64_t id;       /* the run */
+	char job_id[32];  /* its Slurm job */
+	int attempts;     /* claims so far */
+	int cancel;       /* a cancel was asked */
+};
+
+/* The running runs that have a Slurm job (heap array of *n, free()).  They
+ * are left running by q_recover: the slurm executor re-attaches to them. */
+int q_running_jobs(struct q_db *q, struct q_job **out, int *n, char *err);
 /* Progress 0..1 of a running run (no-op, returning 0, for other states). */
 int q_progress(struct q_db *q, int64_t id, double progress, char *err);
 
@@ -147,8 +160,9 @@ int q_finish_canceled(struct q_db *q, int64_t id, int64_t now_ms, char *err);
  * graceful shutdown interrupted it), 0 keeps it counted. */
 int q_requeue(struct q_db *q, int64_t id, int refund, char *err);
 
-/* At start-up: every run left running goes back to queued, or to failed
- * with reason "daemon_restart" once its attempts reached max_attempts.
+/* At start-up: every run left running without a Slurm job goes back to
+ * queued, or to failed with reason "daemon_restart" once its attempts
+ * reached max_attempts (runs with a job: see q_running_jobs).
  * The counts go to *requeued and *failed (may be NULL). */
 int q_recover(struct q_db *q, int64_t now_ms, int *requeued, int *failed, char *err);
 

@@ -63,10 +63,14 @@
 	  "ON CONFLICT (key) DO NOTHING")                                                                              \
 	X(ST_CLAIM, "claim",                                                                                           \
 	  "UPDATE runs SET state = 'running', started_at = ?1, finished_at = NULL, attempts = attempts + 1, "          \
-	  "progress = 0, pid = NULL, cancel_requested = 0 WHERE id = (SELECT id FROM runs WHERE state = 'queued' "     \
+	  "progress = 0, pid = NULL, job_id = NULL, cancel_requested = 0 WHERE id = (SELECT id FROM runs WHERE state = 'queued' "     \
 	  "ORDER BY priority DESC, id LIMIT 1) RETURNING id, attempts, setup")                                         \
 	X(ST_STATE, "find run", "SELECT state FROM runs WHERE id = ?1")                                                \
 	X(ST_SET_PID, "set pid", "UPDATE runs SET pid = ?2 WHERE id = ?1")                                             \
+	X(ST_SET_JOB, "set job", "UPDATE runs SET job_id = ?2 WHERE id = ?1")                                          \
+	X(ST_JOBS, "running jobs",                                                                                     \
+	  "SELECT id, job_id, attempts, cancel_requested FROM runs WHERE state = 'running' AND job_id IS NOT NULL "   \
+	  "ORDER BY id")                                                                                               \
 	X(ST_PROGRESS, "progress",                                                                                     \
 	  "UPDATE runs SET progress = ?2 WHERE id = ?1 AND state = 'running' AND progress <> ?2")                      \
 	X(ST_FINISH, "finish",                                                                                         \
@@ -81,16 +85,19 @@
 	  "INSERT INTO series (run_id, ord, name, unit, data) VALUES (?1, ?2, ?3, ?4, ?5)")                            \
 	X(ST_REQUEUE, "requeue",                                                                                       \
 	  "UPDATE runs SET state = 'queued', attempts = max(attempts - ?2, 0), started_at = NULL, "                    \
-	  "finished_at = NULL, progress = 0, pid = NULL, cancel_requested = 0 WHERE id = ?1 AND state = 'running'")    \
+	  "finished_at = NULL, progress = 0, pid = NULL, job_id = NULL, cancel_requested = 0 "                        \
+	  "WHERE id = ?1 AND state = 'running'")                                                                       \
 	X(ST_RUNNING, "recover",                                                                                       \
-	  "SELECT id, attempts, max_attempts, cancel_requested FROM runs WHERE state = 'running' ORDER BY id")         \
+	  "SELECT id, attempts, max_attempts, cancel_requested FROM runs WHERE state = 'running' AND job_id IS NULL "  \
+	  "ORDER BY id")                                                                                               \
 	X(ST_CANCEL_QUEUED, "cancel",                                                                                  \
 	  "UPDATE runs SET state = 'canceled', finished_at = ?2 WHERE id = ?1 AND state = 'queued'")                   \
 	X(ST_CANCEL_MARK, "cancel", "UPDATE runs SET cancel_requested = 1 WHERE id = ?1 AND state = 'running'")        \
 	X(ST_CANCEL_REQ, "cancel", "SELECT cancel_requested FROM runs WHERE id = ?1 AND state = 'running'")            \
 	X(ST_RETRY, "retry",                                                                                           \
 	  "UPDATE runs SET state = 'queued', attempts = 0, error = NULL, progress = 0, started_at = NULL, "            \
-	  "finished_at = NULL, pid = NULL, cancel_requested = 0 WHERE id = ?1 AND state IN ('failed', 'canceled')")    \
+	  "finished_at = NULL, pid = NULL, job_id = NULL, cancel_requested = 0 "                                      \
+	  "WHERE id = ?1 AND state IN ('failed', 'canceled')")                                                         \
 	X(ST_DELETE, "delete", "DELETE FROM runs WHERE id = ?1 AND state <> 'running'")                                \
 	X(ST_GET, "get run", "SELECT " RUN_COLS RUN_FROM " WHERE r.id = ?1")                                           \
 	X(ST_SUMMARY, "summary",                                                                                       \
@@ -741,6 +748,54 @@ int q_set_pid(struct q_db *q, int64_t id, int pid, char *err)
 	if (rc == 0)
 		return q__error(err, Q_ENOTFOUND, "run %lld: no such run", (long long)id);
 	return rc < 0 ? rc : 0;
+}
+
+/* Record the Slurm job of a running run (NULL clears it). */
+int q_set_job(struct q_db *q, int64_t id, const char *job_id, char *err)
+{
+	int rc = run(q, ST_SET_JOB, err, "is", id, job_id);
+	if (rc == 0)
+		return q__error(err, Q_ENOTFOUND, "run %lld: no such run", (long long)id);
+	return rc < 0 ? rc : 0;
+}
+
+/* Running runs that are Slurm jobs (q.h). */
+int q_running_jobs(struct q_db *q, struct q_job **out, int *n, char *err)
+{
+	*out = NULL;
+	*n = 0;
+	sqlite3_stmt *s = NULL;
+	int rc = query(q, ST_JOBS, &s, err, "");
+	if (rc < 0)
+		return rc;
+	int cap = 0, k = 0, src;
+	struct q_job *jobs = NULL;
+	while ((src = sqlite3_step(s)) == SQLITE_ROW) {
+		if (k == cap) {
+			cap = cap ? 2 * cap : 16;
+			struct q_job *nj = q__xmalloc((size_t)cap * sizeof *nj);
+			if (k)
+				memcpy(nj, jobs, (size_t)k * sizeof *nj);
+			free(jobs);
+			jobs = nj;
+		}
+		jobs[k].id = sqlite3_column_int64(s, 0);
+		const unsigned char *j = sqlite3_column_text(s, 1);
+		snprintf(jobs[k].job_id, sizeof jobs[k].job_id, "%s", j ? (const char *)j : "");
+		jobs[k].attempts = sqlite3_column_int(s, 2);
+		jobs[k].cancel = sqlite3_column_int(s, 3);
+		k++;
+	}
+	if (src != SQLITE_DONE)
+		rc = step_error(q, ST_JOBS, src, err);
+	finish(s);
+	if (rc < 0) {
+		free(jobs);
+		return rc;
+	}
+	*out = jobs;
+	*n = k;
+	return 0;
 }
 
 /* Progress of a running run, clamped to 0..1 (q.h).  An unchanged value or

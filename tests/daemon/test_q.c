@@ -709,6 +709,38 @@ static void test_recover_and_requeue(void **state)
 	assert_int_equal(q_requeue(x->q, 777, 0, err), Q_ENOTFOUND);
 }
 
+/* Slurm jobs: a running run with a job id survives q_recover (the slurm
+ * executor re-attaches to it) and is listed by q_running_jobs; a requeue
+ * or a retry forgets the job. */
+static void test_slurm_jobs(void **state)
+{
+	struct fx *x = *state;
+	char err[Q_ERR_LEN] = "";
+	int64_t a = submit(x->q, "", 5, 3, 0), b = submit(x->q, "", 5, 3, 0);
+	assert_int_equal(claim(x->q, T0, NULL), a);
+	assert_int_equal(claim(x->q, T0, NULL), b);
+	assert_int_equal(q_set_job(x->q, a, "4711", err), 0);
+	assert_int_equal(q_set_job(x->q, 999, "1", err), Q_ENOTFOUND);
+	int rq = -1, fl = -1;
+	assert_int_equal(q_recover(x->q, T0, &rq, &fl, err), 0);
+	assert_int_equal(rq, 1); /* b, which had no job */
+	json_t *r = get(x->q, a);
+	assert_string_equal(str(r, "state"), "running");
+	json_decref(r);
+	struct q_job *jobs;
+	int n;
+	assert_int_equal(q_running_jobs(x->q, &jobs, &n, err), 0);
+	assert_int_equal(n, 1);
+	assert_int_equal(jobs[0].id, a);
+	assert_string_equal(jobs[0].job_id, "4711");
+	assert_int_equal(jobs[0].attempts, 1);
+	free(jobs);
+	assert_int_equal(q_requeue(x->q, a, 0, err), 0);
+	assert_int_equal(q_running_jobs(x->q, &jobs, &n, err), 0);
+	assert_int_equal(n, 0);
+	free(jobs);
+}
+
 static void test_series_roundtrip(void **state)
 {
 	struct fx *x = *state;
@@ -1176,6 +1208,7 @@ int main(void)
 	    cmocka_unit_test_setup_teardown(test_lifecycle_json, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_cancel_retry_delete, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_recover_and_requeue, fx_setup, fx_teardown),
+	    cmocka_unit_test_setup_teardown(test_slurm_jobs, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_series_roundtrip, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_list_pagination, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_idempotency, fx_setup, fx_teardown),
