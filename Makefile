@@ -82,7 +82,7 @@ TEST_BIN   := $(TEST_SRC:%.c=$(BUILD)/%)
 BENCH_SRC  := $(wildcard bench/bench_*.c)
 BENCH_BIN  := $(BENCH_SRC:%.c=$(BUILD)/%)
 
-.PHONY: all test check bench deps clean models install debug run
+.PHONY: all test check bench deps clean models install debug run study study-plots
 all: $(BUILD)/htat-sim $(BUILD)/htatd
 
 $(BUILD)/libhtatcore.a: $(CORE_OBJ)
@@ -177,6 +177,18 @@ install:
 	sed 's|/usr/local|$(PREFIX)|g' systemd/htatd.service >$(DESTDIR)$(SYSTEMD_DIR)/htatd.service
 	chmod 0644 $(DESTDIR)$(SYSTEMD_DIR)/htatd.service
 	[ -e $(DESTDIR)/etc/htatd/htatd.conf ] || install -m 0644 systemd/htatd.conf.example $(DESTDIR)/etc/htatd/htatd.conf
+
+# make study: the HTAT study of examples/htat-study.sh on its own htatd
+# (free loopback port, temporary state); tables printed, outputs and the
+# plots (docs/img/ with scripts/study-plots.sh) in ./htat-study-out.
+study:
+	$(Q)sh scripts/deps.sh study
+	$(Q)$(MAKE) --no-print-directory $(BUILD)/htat-sim $(BUILD)/htatd
+	$(Q)sh scripts/study.sh $(BUILD)
+
+study-plots:
+	$(Q)sh scripts/deps.sh study
+	$(Q)sh scripts/study-plots.sh
 
 # make run: install what is missing, build, start htatd on ./var and print
 # the page's URL (Ctrl-C stops it; HTAT_LISTEN=ADDR:PORT to move it).

@@ -2,7 +2,7 @@
 # deps.sh -- make sure the Debian packages HTAT builds and tests with are
 # installed. Installs the missing ones with apt-get (as root, or through sudo
 # when it works without a password); otherwise prints the one line to run.
-# Usage: scripts/deps.sh [build|test|all]   (default: test)
+# Usage: scripts/deps.sh [build|test|study|all]   (default: test)
 set -eu
 
 BUILD_PKGS="gcc g++ make pkg-config libsimbody-dev libjansson-dev libxml2-dev \
@@ -12,8 +12,9 @@ TEST_PKGS="libcmocka-dev jq curl sqlite3 python3 python3-openpyxl procps bash wr
 
 case "${1:-test}" in
 build) want="$BUILD_PKGS" ;;
+study) want="$BUILD_PKGS curl jq gnuplot-nox" ;;
 test | all) want="$BUILD_PKGS $TEST_PKGS" ;;
-*) echo "deps.sh: unknown set '$1' (build, test, all)" >&2; exit 2 ;;
+*) echo "deps.sh: unknown set '$1' (build, test, study, all)" >&2; exit 2 ;;
 esac
 
 missing=""
