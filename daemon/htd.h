@@ -70,6 +70,15 @@ struct htd_config {
 	char sim_path[PATH_MAX];    /* the htat-sim executable */
 	char port_file[PATH_MAX];   /* --port-file: the bound port is written here */
 	enum htd_level log_level;
+	char executor[16];          /* "local" (fork+exec, the default) or "slurm" */
+	char slurm_partition[64];   /* slurm: --partition ("" = default) */
+	char slurm_account[64];     /* slurm: --account ("" = none) */
+	int slurm_time_min;         /* slurm: --time in minutes (0 = the partition's) */
+	int slurm_mem_mb;           /* slurm: --mem per run in MB (0 = the partition's) */
+	char slurm_bin_dir[PATH_MAX]; /* slurm: where sbatch & co. are ("" = $PATH) */
+	char slurm_sim_path[PATH_MAX]; /* slurm: htat-sim on the nodes ("" = sim_path) */
+	char slurm_models_dir[PATH_MAX]; /* slurm: models/ on the nodes ("" = models_dir) */
+	int slurm_poll_s;           /* slurm: seconds between polls of the cluster */
 };
 
 /* Defaults: listen 127.0.0.1:8080, workers = online CPUs, max_attempts 5,
@@ -81,6 +90,9 @@ void htd_config_defaults(struct htd_config *c, const char *argv0);
 int htd_config_load(struct htd_config *c, const char *path, char *err);
 /* Set one key from its text value: 0, or -1 with err naming the key. */
 int htd_config_set(struct htd_config *c, const char *key, const char *value, char *err);
+struct ex_slurm_config;
+/* The slurm executor's settings from c. */
+void htd_config_slurm(const struct htd_config *c, struct ex_slurm_config *out);
 /* "ADDR:PORT" or "[v6]:PORT": 0, or -1 with err. */
 int htd_parse_listen(const char *s, char *addr, size_t addrlen, int *port, char *err);
 /* 1 when addr is a loopback address (127.0.0.0/8, ::1). */

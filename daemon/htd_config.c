@@ -15,6 +15,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "ex.h"
 #include "htd.h"
 
 #ifndef HTAT_MODELS_DIR
@@ -45,6 +46,8 @@ void htd_config_defaults(struct htd_config *c, const char *argv0)
 	c->shutdown_grace_s = 30;
 	c->cancel_grace_s = 5;
 	c->log_level = HTD_LOG_INFO;
+	copy(c->executor, sizeof c->executor, "local");
+	c->slurm_poll_s = 2;
 	copy(c->models_dir, sizeof c->models_dir, HTAT_MODELS_DIR);
 	copy(c->static_dir, sizeof c->static_dir, HTAT_STATIC_DIR);
 	copy(c->vendor_dir, sizeof c->vendor_dir, HTD_VENDOR_DIR);
@@ -148,6 +151,43 @@ int htd_config_set(struct htd_config *c, const char *key, const char *v, char *e
 			goto range;
 		return 0;
 	}
+	if (strcmp(key, "executor") == 0) {
+		if (strcmp(v, "local") != 0 && strcmp(v, "slurm") != 0)
+			goto range;
+		copy(c->executor, sizeof c->executor, v);
+		return 0;
+	}
+	if (strcmp(key, "slurm_partition") == 0 || strcmp(key, "slurm_account") == 0) {
+		char *dst = key[6] == 'p' ? c->slurm_partition : c->slurm_account;
+		if (strlen(v) >= 64 || strpbrk(v, " \t'\"\\;$`"))
+			goto range;
+		snprintf(dst, 64, "%s", v);
+		return 0;
+	}
+	if (strcmp(key, "slurm_time_min") == 0) {
+		if (parse_int(v, 0, 60 * 24 * 30, &l) != 0)
+			goto range;
+		c->slurm_time_min = (int)l;
+		return 0;
+	}
+	if (strcmp(key, "slurm_mem_mb") == 0) {
+		if (parse_int(v, 0, 1 << 24, &l) != 0)
+			goto range;
+		c->slurm_mem_mb = (int)l;
+		return 0;
+	}
+	if (strcmp(key, "slurm_poll_s") == 0) {
+		if (parse_int(v, 1, 3600, &l) != 0)
+			goto range;
+		c->slurm_poll_s = (int)l;
+		return 0;
+	}
+	if (strcmp(key, "slurm_bin_dir") == 0)
+		return set_path(c->slurm_bin_dir, sizeof c->slurm_bin_dir, key, v, err);
+	if (strcmp(key, "slurm_sim_path") == 0)
+		return set_path(c->slurm_sim_path, sizeof c->slurm_sim_path, key, v, err);
+	if (strcmp(key, "slurm_models_dir") == 0)
+		return set_path(c->slurm_models_dir, sizeof c->slurm_models_dir, key, v, err);
 	if (strcmp(key, "token_file") == 0)
 		return set_path(c->token_file, sizeof c->token_file, key, v, err);
 	if (strcmp(key, "models_dir") == 0)
@@ -258,4 +298,19 @@ int htd_addr_is_loopback(const char *addr)
 	if (inet_pton(AF_INET6, addr, &v6) == 1)
 		return IN6_IS_ADDR_LOOPBACK(&v6);
 	return 0;
+}
+
+/* The slurm executor's settings: the slurm_* keys, with htat-sim and the
+ * models defaulting to the local paths (the nodes see the same files). */
+void htd_config_slurm(const struct htd_config *c, struct ex_slurm_config *o)
+{
+	memset(o, 0, sizeof *o);
+	copy(o->partition, sizeof o->partition, c->slurm_partition);
+	copy(o->account, sizeof o->account, c->slurm_account);
+	o->time_limit_min = c->slurm_time_min;
+	o->mem_mb = c->slurm_mem_mb;
+	copy(o->bin_dir, sizeof o->bin_dir, c->slurm_bin_dir);
+	copy(o->sim_path, sizeof o->sim_path, c->slurm_sim_path[0] ? c->slurm_sim_path : c->sim_path);
+	copy(o->models_dir, sizeof o->models_dir, c->slurm_models_dir[0] ? c->slurm_models_dir : c->models_dir);
+	o->poll_s = c->slurm_poll_s;
 }
