@@ -439,7 +439,9 @@ function axisTitles(spec) {
     const m = METRICS.find((k) => k.id === spec.y);
     yTitle = withUnit(m.label, m.unit);
   }
-  return { xTitle, yTitle, title: `${yTitle.replace(/ \(.*\)$/, '')} ${spec.type === 'bar' ? 'by' : 'against'} ${xp.label.toLowerCase()}` };
+  // "HBE mass" stays, "Fatigue level" becomes "fatigue level".
+  const lower = /^[A-Z]{2}/.test(xp.label) ? xp.label : xp.label[0].toLowerCase() + xp.label.slice(1);
+  return { xTitle, yTitle, title: `${yTitle.replace(/ \(.*\)$/, '')} ${spec.type === 'bar' ? 'by' : 'against'} ${lower}` };
 }
 
 // Fill the white background so that saved PNGs are not transparent.
@@ -579,7 +581,8 @@ async function createPlot(spec) {
   p.axisSet = axisSet;
 
   const chartType = spec.type === 'bar' ? 'bar' : (spec.type === 'scatter' ? 'scatter' : 'line');
-  const xScale = built.xCategory ? { type: 'category', labels: built.labels } : { type: 'linear' };
+  // Categories sit in the middle of their slots (offset), as bars do.
+  const xScale = built.xCategory ? { type: 'category', labels: built.labels, offset: true } : { type: 'linear' };
   p.chart = new Chart(canvas, {
     type: chartType,
     data: { labels: built.labels || undefined, datasets: styleDatasets(p, built.datasets) },

@@ -169,6 +169,7 @@ test('scatter plot of impulse against HBE mass shows the API summaries', async (
   }
   assert.deepEqual(pts.map((q) => q.x), [1, 2, 3, 4]);
   for (let i = 1; i < 4; i++) assert.ok(pts[i].y > pts[i - 1].y, 'walking impulse rises with mass');
+  assert.equal(p.title, 'T1–C7 impulse against HBE mass');
   assert.match(p.xTitle, /HBE mass \(kg\)/);
   assert.match(p.yTitle, /impulse \(N·s\)/);
 });
@@ -186,7 +187,7 @@ test('bar chart of impulse by fatigue level: four bars in the options order', as
     assert.equal(run.setup.fatigue, b.x);
     assert.equal(b.y, run.summary.t1c7_impulse_Ns);
   }
-  // Grouped by sex there is one dataset (all runs are female).
+  assert.equal(p.title, 'T1–C7 impulse by fatigue level');
   await page.screenshot({ path: join(OUT, 'analysis-plots.png'), fullPage: true });
 });
 
