@@ -513,6 +513,7 @@ const rows = new Map();         // id -> {tr, cells...}
 let lastSeq = 0;                // the newest change sequence seen
 const evSeq = new Map();        // id -> seq of its newest event
 let lastDone = null;            // the last completed (done) run
+let runningExtra = new Map();   // id -> run, every running run (also beyond the cap)
 
 // Merge runs fetched from the API.  fetchSeq: the change sequence when the
 // request was made; an event newer than that wins for state and progress.
@@ -526,6 +527,9 @@ function applyRuns(list, fetchSeq) {
       r.progress = old.progress;
     }
     runs.set(r.id, r);
+    // Running runs are remembered apart too: the indicator shows them even
+    // when a full table has no room for them.
+    if (r.state === 'running') runningExtra.set(r.id, r); else runningExtra.delete(r.id);
     noteDone(r);
   }
   trimAndRender();
@@ -686,7 +690,6 @@ async function reload(seq) {
   applyRuns(newest.simulations, seq);
 }
 
-let runningExtra = new Map();   // running runs beyond the table's cap
 
 // One change from the server (api.watch): show the state at once, then
 // fetch the run for its times and results.
@@ -697,6 +700,8 @@ function onChange(ev) {
   if (ev.kind === 'deleted') {
     runs.delete(ev.id);
     runningExtra.delete(ev.id);
+    // The last completed run is gone: find the one before it.
+    if (lastDone && lastDone.id === ev.id) { lastDone = null; scheduleReload(); }
     trimAndRender();
     return;
   }

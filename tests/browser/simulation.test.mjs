@@ -107,9 +107,12 @@ test('the form is built from GET /api/v1/options, every control labelled', async
 });
 
 test('a run from the form goes queued -> running -> done, live', async () => {
-  // Keep the one worker busy, so that the form's run is seen queued.
-  const busy = await api(htatd.url, '/api/v1/simulations', { method: 'POST', body: quickSetup({ activity: 'walk', label: 'busy' }) });
-  assert.equal(busy.status, 201);
+  // Keep the one worker busy (two walks, about 3 s), so that the form's run
+  // is seen queued before it runs.
+  for (const label of ['busy 1', 'busy 2']) {
+    const busy = await api(htatd.url, '/api/v1/simulations', { method: 'POST', body: quickSetup({ activity: 'walk', label }) });
+    assert.equal(busy.status, 201);
+  }
   await page.selectOption('#sim-sex', 'male');
   await page.selectOption('#sim-activity', 'walk');
   await page.check('#hbe-mode-preset');
