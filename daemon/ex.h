@@ -17,6 +17,7 @@
 #define HTAT_EX_H
 
 #include <limits.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #define EX_ERR_LEN 256
@@ -33,13 +34,17 @@ struct ex_slurm_config {
 	int poll_s;            /* seconds between two polls of the cluster (>= 1) */
 };
 
-struct ex_slurm; /* opaque: ex_slurm.c */
+struct ex_slurm; /* opaque: wk_slurm.c */
 
 /* Check the commands exist (sbatch, squeue, scontrol, scancel).  NULL
  * with err when they don't. */
 struct ex_slurm *ex_slurm_new(const struct ex_slurm_config *c, char *err);
 void ex_slurm_free(struct ex_slurm *s);
 int ex_slurm_poll_s(const struct ex_slurm *s);
+/* The time limit of one Slurm command in ms (default 10000; <= 0 restores
+ * it): a command still running then is killed and the call fails with
+ * -ETIMEDOUT. */
+void ex_slurm_set_timeout_ms(struct ex_slurm *s, int ms);
 
 /* Submit one run: write run_dir/setup.json and run_dir/job.sh (mode 0700
  * dir, created), then `sbatch --parsable` with the job name htat-<id>,
