@@ -16,6 +16,14 @@
 #   - wait_state ID STATE TIMEOUT_S, wait_batch BATCH N TIMEOUT_S.
 set -u
 
+# run by itself (tests/run.sh runs every tests/api/*.sh): nothing to test
+case $0 in
+lib.sh | */lib.sh)
+	echo "1..0 # SKIP lib.sh is sourced by the API tests, it is not one"
+	exit 0
+	;;
+esac
+
 for _c in jq curl; do
 	if ! command -v "$_c" >/dev/null 2>&1; then
 		echo "not ok 1 - $_c is required by the API tests but is not installed"
