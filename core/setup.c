@@ -79,8 +79,6 @@ static int parse_hbe(json_t *h, const struct sim_hbe_preset *presets, int np, st
 		return bad(field, "hbe", err, "must be an object: {\"preset\": ID} or {\"mass_kg\": ..., \"com_m\": [...]}");
 	json_t *p = json_object_get(h, "preset");
 	if (p != NULL) {
-		if (json_object_size(h) != 1)
-			return bad(field, "hbe", err, "a preset takes no other keys");
 		if (!json_is_string(p))
 			return bad(field, "hbe.preset", err, "must be a string");
 		const char *id = json_string_value(p);
@@ -91,6 +89,39 @@ static int parse_hbe(json_t *h, const struct sim_hbe_preset *presets, int np, st
 		const struct sim_hbe_preset *f = sim_hbe_preset_find(presets, np, id);
 		if (f == NULL)
 			return bad(field, "hbe.preset", err, "unknown preset (see GET /api/v1/options)");
+		/* The canonical form writes a preset's mass properties beside its
+		 * id (so that lists and exports show them); they may be given, but
+		 * only as the preset has them. */
+		const char *key;
+		json_t *v;
+		json_object_foreach(h, key, v)
+		{
+			const double *want = NULL;
+			int nwant = 0;
+			if (strcmp(key, "preset") == 0)
+				continue;
+			if (strcmp(key, "mass_kg") == 0)
+				want = &f->hbe.mass_kg, nwant = 1;
+			else if (strcmp(key, "com_m") == 0)
+				want = f->hbe.com_m, nwant = 3;
+			else if (strcmp(key, "inertia_kgm2") == 0)
+				want = f->hbe.inertia_kgm2, nwant = 6;
+			if (want == NULL) {
+				char fk[SIM_NAME_LEN];
+				snprintf(fk, sizeof fk, "hbe.%.30s", key);
+				return bad(field, fk, err, "unknown key (mass_kg, com_m, inertia_kgm2 or preset)");
+			}
+			int same = nwant == 1 ? json_is_number(v) && fabs(json_number_value(v) - want[0]) <= 1e-9
+					      : json_is_array(v) && (int)json_array_size(v) == nwant;
+			for (int i = 0; same && nwant > 1 && i < nwant; i++) {
+				json_t *e = json_array_get(v, (size_t)i);
+				same = json_is_number(e) && fabs(json_number_value(e) - want[i]) <= 1e-9;
+			}
+			if (!same)
+				return bad(field, "hbe", err,
+					   "a preset's mass properties are its own: leave out mass_kg, com_m and "
+					   "inertia_kgm2, or give them without a preset");
+		}
 		s->hbe = f->hbe;
 		snprintf(s->hbe_preset, sizeof s->hbe_preset, "%s", f->id);
 		return 0;
@@ -214,14 +245,13 @@ out:
 char *sim_setup_to_json(const struct sim_setup *s)
 {
 	const double *I = s->hbe.inertia_kgm2;
-	/* A preset is named (its mass properties belong to the model version);
-	 * custom mass properties are written in full.  Either form parses back
-	 * to the same setup. */
-	json_t *hbe = s->hbe_preset[0]
-			      ? json_pack("{s:s}", "preset", s->hbe_preset)
-			      : json_pack("{s:f, s:[fff], s:[ffffff]}", "mass_kg", s->hbe.mass_kg, "com_m", s->hbe.com_m[0],
-					  s->hbe.com_m[1], s->hbe.com_m[2], "inertia_kgm2", I[0], I[1], I[2], I[3], I[4],
-					  I[5]);
+	/* Mass properties are always written in full; a preset is named beside
+	 * them (they are the preset's, of this model version).  Either form
+	 * parses back to the same setup. */
+	json_t *hbe = json_pack("{s:f, s:[fff], s:[ffffff]}", "mass_kg", s->hbe.mass_kg, "com_m", s->hbe.com_m[0],
+				s->hbe.com_m[1], s->hbe.com_m[2], "inertia_kgm2", I[0], I[1], I[2], I[3], I[4], I[5]);
+	if (hbe && s->hbe_preset[0] && strcmp(s->hbe_preset, "none") != 0)
+		json_object_set_new(hbe, "preset", json_string(s->hbe_preset));
 	json_t *j = json_pack("{s:s, s:s, s:o, s:f, s:s, s:s}", "sex", sim_sex_name(s->sex), "activity", s->activity,
 			      "hbe", hbe, "strength_percentile", s->strength_percentile, "fatigue",
 			      sim_fatigue_name(s->fatigue), "label", s->label);
