@@ -5,6 +5,8 @@
 #   make test       install missing Debian packages, build, run every test;
 #                   ends with the line "N passed, N failed"
 #   make bench      run the benchmarks in bench/
+#   make fuzz       build the libFuzzer targets and run each for FUZZ_SECONDS
+#                   (30; tests/fuzz/run.sh says how to run long)
 #   make models     regenerate models/ from ../shared/data (see models/README.md)
 #   make V=1 ...    show the commands
 #   make SANITIZE=address,undefined test   build with sanitizers
@@ -135,6 +137,48 @@ $(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -MF $@.d -o $@.o -c $<
 	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatcore.a $(PKG_LIBS)
 
+# Fuzzing: one libFuzzer binary per tests/fuzz/fuzz_*.c, in $(BUILD)/fuzz/,
+# built with clang, AddressSanitizer and UndefinedBehaviorSanitizer (UB
+# aborts, so the fuzzer keeps the input).  The code under test is compiled
+# again with clang, instrumented, into $(BUILD)/fuzz/obj/, and archived so
+# that each target links only the objects it uses; core/mbs.cpp (Simbody)
+# is replaced by tests/fuzz/mbs_stub.c, whose functions abort.  Only built
+# where clang is installed; `make test` then runs a short pass of each.
+HAVE_CLANG   := $(shell command -v clang >/dev/null 2>&1 && echo yes)
+FUZZ_SECONDS ?= 30
+FUZZ_CC      := clang
+FUZZ_SAN     := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+FUZZ_CFLAGS  := -std=c17 -g -O1 $(FUZZ_SAN) $(filter-out -Wno-format-truncation,$(WARN)) -MMD -MP \
+                $(PKG_CFLAGS) $(HTD_CFLAGS)
+FUZZ_LIBS    := $(shell pkg-config --libs $(PKGS) $(HTD_PKGS) 2>/dev/null) \
+                -lglpk -lsundials_cvode -lsundials_nvecserial -lm
+FUZZ_SRC     := $(wildcard tests/fuzz/fuzz_*.c)
+FUZZ_BIN     := $(FUZZ_SRC:tests/fuzz/%.c=$(BUILD)/fuzz/%)
+FUZZ_OBJ     := $(CORE_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(HTD_SRC:%.c=$(BUILD)/fuzz/obj/%.o) \
+                $(BUILD)/fuzz/obj/gen/schema.o $(BUILD)/fuzz/obj/tests/fuzz/mbs_stub.o
+
+$(BUILD)/fuzz/libhtatfuzz.a: $(FUZZ_OBJ)
+	@echo "  AR      $@"
+	$(Q)ar rcs $@ $^
+
+$(BUILD)/fuzz/obj/gen/schema.o: $(BUILD)/gen/schema.c
+	@mkdir -p $(dir $@)
+	@echo "  FUZZCC  $<"
+	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -c -o $@ $<
+
+$(BUILD)/fuzz/obj/%.o: %.c
+	@mkdir -p $(dir $@)
+	@echo "  FUZZCC  $<"
+	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -c -o $@ $<
+
+$(BUILD)/fuzz/%: tests/fuzz/%.c $(BUILD)/fuzz/libhtatfuzz.a
+	@mkdir -p $(dir $@)
+	@echo "  FUZZ    $<"
+	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -Itests/fuzz -MF $@.d -o $@ $< $(BUILD)/fuzz/libhtatfuzz.a $(FUZZ_LIBS)
+
+fuzz: $(if $(HAVE_CLANG),$(FUZZ_BIN))
+	$(Q)FUZZ_SECONDS=$(FUZZ_SECONDS) sh tests/fuzz/run.sh $(BUILD)
+
 # The package check runs first in its own make so that pkg-config above sees
 # what it installed.
 deps:
@@ -144,8 +188,8 @@ test check: deps
 	$(Q)$(MAKE) --no-print-directory test-run
 
 .PHONY: test-run
-test-run: $(BUILD)/htat-sim $(BUILD)/htatd $(TEST_BIN)
-	$(Q)sh tests/run.sh $(BUILD)
+test-run: $(BUILD)/htat-sim $(BUILD)/htatd $(TEST_BIN) $(if $(HAVE_CLANG),$(FUZZ_BIN))
+	$(Q)FUZZ_SECONDS=$(FUZZ_SECONDS) sh tests/run.sh $(BUILD)
 
 bench: deps
 	$(Q)$(MAKE) --no-print-directory bench-run
@@ -201,3 +245,4 @@ clean:
 	rm -rf $(BUILD) build-debug build-install build-san
 
 -include $(CORE_OBJ:.o=.d) $(SIM_OBJ:.o=.d) $(HTD_OBJ:.o=.d) $(BUILD)/obj/$(HTD_MAIN:.c=.d) $(TEST_BIN:=.d) $(BENCH_BIN:=.d)
+-include $(FUZZ_OBJ:.o=.d) $(FUZZ_BIN:=.d)

@@ -72,9 +72,12 @@ static int match(const char *pattern, const char *path, int64_t *id, char name[4
 			int64_t v = 0;
 			int n = 0;
 			while (*path >= '0' && *path <= '9') {
-				if (v > (INT64_C(1) << 53) / 10)
-					return 0;
 				v = v * 10 + (*path++ - '0');
+				/* Ids are 1..2^53.  Checking v before the step let
+				 * 2^53 + 1 .. 2^53 + 7 through (tests/fuzz/regress/
+				 * fuzz_route); v <= 2^53 before it keeps it in range. */
+				if (v > (INT64_C(1) << 53))
+					return 0;
 				n++;
 			}
 			if (n == 0 || v <= 0)

@@ -8,7 +8,10 @@ set -eu
 BUILD_PKGS="gcc g++ make pkg-config libsimbody-dev libjansson-dev libxml2-dev \
 libglpk-dev libnlopt-dev libgsl-dev libsundials-dev libsqlite3-dev libmicrohttpd-dev \
 libxlsxwriter-dev libjs-chart.js"
-TEST_PKGS="libcmocka-dev jq curl sqlite3 python3 python3-openpyxl procps bash wrk chromium"
+# clang and libclang-rt-14-dev: make fuzz (libFuzzer's runtime is only a
+# Recommends of clang, and Recommends are not installed here)
+TEST_PKGS="libcmocka-dev jq curl sqlite3 python3 python3-openpyxl procps bash wrk chromium \
+clang libclang-rt-14-dev"
 
 case "${1:-test}" in
 build) want="$BUILD_PKGS" ;;

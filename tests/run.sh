@@ -47,6 +47,9 @@ run_one() {
 for t in $(find "$BUILD/tests" -type f -perm -u+x -name 'test_*' 2>/dev/null | sort); do
 	run_one "${t#"$BUILD"/}" "$t"
 done
+# The fuzz targets (tests/fuzz/run.sh): a short pass of each ($FUZZ_SECONDS,
+# 30 s) and their regression inputs; SKIP where clang is not installed.
+run_one tests/fuzz sh tests/fuzz/run.sh "$BUILD"
 for t in tests/daemon/*.sh tests/api/*.sh; do
 	[ -f "$t" ] || continue
 	case ${t##*/} in lib*.sh) continue ;; esac # helpers sourced by the tests
