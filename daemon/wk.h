@@ -18,6 +18,22 @@
 
 #define WK_ERR_LEN 256
 
+/* An AddressSanitizer build (make SANITIZE=address) reserves terabytes of
+ * address space for its shadow memory when a worker starts, so an
+ * address-space limit (RLIMIT_AS) kills every worker with SIGABRT before
+ * its main(): such builds run workers without that one limit (mem_limit
+ * is then ignored; WK_LIMIT_AS is 0). */
+#if defined(__SANITIZE_ADDRESS__)
+#define WK_LIMIT_AS 0
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define WK_LIMIT_AS 0
+#endif
+#endif
+#ifndef WK_LIMIT_AS
+#define WK_LIMIT_AS 1
+#endif
+
 struct wk_spec {
 	int64_t run_id;
 	const char *sim_path;   /* the htat-sim executable */

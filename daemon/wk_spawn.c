@@ -271,7 +271,8 @@ static void child(const struct wk_spec *spec, pid_t parent, int sfd, int pw, con
 	child_close_from(WK_STATUS_FD + 1);
 	/* The CPU limit's hard limit is a second later, so that the worker
 	 * ends with SIGXCPU (telling why) rather than a bare SIGKILL. */
-	if (child_limit(RLIMIT_AS, spec->mem_limit, 0) != 0 || child_limit(RLIMIT_CPU, spec->cpu_limit_s, 1) != 0 ||
+	if ((WK_LIMIT_AS && child_limit(RLIMIT_AS, spec->mem_limit, 0) != 0) ||
+	    child_limit(RLIMIT_CPU, spec->cpu_limit_s, 1) != 0 ||
 	    child_limit(RLIMIT_FSIZE, spec->file_limit, 0) != 0)
 		child_fail(sfd);
 	struct rlimit core = {0, 0};

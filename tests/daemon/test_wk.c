@@ -455,7 +455,7 @@ static void test_limits(void **state)
 	limit_of(limits, "Max file size", got, sizeof got);
 	assert_string_equal(got, "65536 65536");
 	limit_of(limits, "Max address space", got, sizeof got);
-	assert_string_equal(got, "1073741824 1073741824");
+	assert_string_equal(got, WK_LIMIT_AS ? "1073741824 1073741824" : "unlimited unlimited"); /* see wk.h */
 	limit_of(limits, "Max core file size", got, sizeof got);
 	assert_string_equal(got, "0 0");
 	free(limits);
