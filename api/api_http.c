@@ -10,12 +10,16 @@
  */
 #include <arpa/inet.h>
 #include <errno.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <microhttpd.h>
 #include <netinet/in.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <time.h>
 
 #include "api_int.h"
@@ -293,7 +297,9 @@ int api_q_error(struct api_req *r, int code, const char *err)
 		return api_problem(r, 409, "state", "%s", err && *err ? err : q_strerror(code));
 	case Q_EFULL:
 	case Q_EREADONLY:
-		htd_log_error("%s: %s: %s", __func__, q_errname(code), err ? err : "");
+		/* the request too, so that the log says what was refused */
+		htd_log_error("%s %.200s: 503, storage unavailable (%s): %s", r->method, r->url, q_errname(code),
+			      err ? err : "");
 		return api_problem(r, 503, NULL, "storage unavailable: %s", q_strerror(code));
 	default:
 		htd_log_error("%s: %s: %s", __func__, q_errname(code), err ? err : "");
@@ -343,6 +349,72 @@ static int dispatch(struct api_req *r)
 	return api_static_get(r);
 }
 
+/* A request must be in (headers and body) within this long of the
+ * connection's start or of its previous request's end.  libmicrohttpd's
+ * connection timeout only counts idle time, so a client that sends one
+ * byte a second was never cut (hostile.sh); htatd cuts it here. */
+#define API_REQUEST_DEADLINE_MS 30000
+
+/* How much of a chunked body over API_MAX_BODY is read (and dropped)
+ * before the connection is closed instead of answered 413. */
+#define API_MAX_DROPPED (4u * 1024 * 1024)
+
+/* One open connection (libmicrohttpd's socket context). */
+struct api_conn {
+	struct api_conn *next, *prev;
+	int fd;           /* the socket, for shutdown() */
+	int64_t since_ms; /* start, or end of the previous request */
+	int busy;         /* its request is in: being answered */
+	int cut;          /* shut down for the deadline */
+};
+
+static struct api_conn *conn_of(struct MHD_Connection *c)
+{
+	const union MHD_ConnectionInfo *i = MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+	return i ? i->socket_context : NULL;
+}
+
+static void on_connection(void *cls, struct MHD_Connection *c, void **socket_context,
+			  enum MHD_ConnectionNotificationCode toe)
+{
+	struct api_server *s = cls;
+	struct api_conn *k = *socket_context;
+	if (toe == MHD_CONNECTION_NOTIFY_STARTED) {
+		const union MHD_ConnectionInfo *i = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+		k = htd_xcalloc(1, sizeof *k);
+		k->fd = i ? i->connect_fd : -1;
+		k->since_ms = api_now_ms();
+		k->next = s->conns;
+		if (s->conns)
+			s->conns->prev = k;
+		s->conns = k;
+		*socket_context = k;
+	} else if (toe == MHD_CONNECTION_NOTIFY_CLOSED && k) {
+		if (k->prev)
+			k->prev->next = k->next;
+		else
+			s->conns = k->next;
+		if (k->next)
+			k->next->prev = k->prev;
+		free(k);
+		*socket_context = NULL;
+	}
+}
+
+/* Cut the connections whose request is not in by the deadline (no reply
+ * can be queued before libmicrohttpd has the request's headers). */
+static void cut_slow(struct api_server *s)
+{
+	int64_t now = api_now_ms();
+	for (struct api_conn *k = s->conns; k; k = k->next)
+		if (!k->busy && !k->cut && k->fd >= 0 && now - k->since_ms > API_REQUEST_DEADLINE_MS) {
+			k->cut = 1;
+			htd_log_warn("http: a request not complete after %d s: connection closed",
+				     API_REQUEST_DEADLINE_MS / 1000);
+			shutdown(k->fd, SHUT_RDWR);
+		}
+}
+
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url, const char *method,
 				  const char *version, const char *upload, size_t *upload_size, void **con_cls)
 {
@@ -359,6 +431,9 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length");
 		if (cl && strtoull(cl, NULL, 10) > API_MAX_BODY) {
 			/* refuse before reading a byte of it */
+			struct api_conn *k = conn_of(c);
+			if (k)
+				k->busy = 1;
 			r->too_big = 1;
 			return api_problem(r, 413, NULL, "the request body is larger than %u bytes", API_MAX_BODY) == 0
 				       ? MHD_YES
@@ -367,9 +442,23 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		return MHD_YES;
 	}
 	if (*upload_size) {
-		if (!r->too_big) {
+		if (r->too_big) {
+			/* a body without a Content-Length (chunked) over the limit
+			 * is read on and dropped, so that its 413 can be sent once
+			 * it ends -- but only up to API_MAX_DROPPED: past that the
+			 * connection is closed without a reply (libmicrohttpd 0.9.75
+			 * cannot queue one before the whole body is in), so that a
+			 * 100 MB body is never read to its end (hostile.sh) */
+			r->dropped += *upload_size;
+			if (r->dropped > API_MAX_DROPPED) {
+				htd_log_warn("http: %s %.200s: a chunked request body passed %u bytes, connection closed",
+					     r->method, r->url, API_MAX_BODY + API_MAX_DROPPED);
+				return MHD_NO;
+			}
+		} else {
 			if (r->len + *upload_size > API_MAX_BODY) {
 				r->too_big = 1;
+				r->dropped = r->len + *upload_size - API_MAX_BODY;
 				free(r->body);
 				r->body = NULL;
 				r->len = r->cap = 0;
@@ -386,6 +475,9 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		*upload_size = 0;
 		return MHD_YES;
 	}
+	struct api_conn *k = conn_of(c);
+	if (k)
+		k->busy = 1; /* the whole request is in */
 	if (r->replied)
 		return MHD_YES;
 	return dispatch(r) == 0 ? MHD_YES : MHD_NO;
@@ -394,14 +486,28 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, enum MHD_RequestTerminationCode toe)
 {
 	(void)cls;
-	(void)c;
 	(void)toe;
+	struct api_conn *k = conn_of(c);
+	if (k) { /* a next request on this connection has its own deadline */
+		k->busy = 0;
+		k->since_ms = api_now_ms();
+	}
 	struct api_req *r = *con_cls;
 	if (!r)
 		return;
+	/* a big body (and the JSON parsed from it) leaves glibc's heap grown:
+	 * give the pages back, so that htatd's RSS returns to where it was
+	 * (hostile.sh: +20 MB after the huge-array cases without this) */
+	int big = r->cap > 65536 || r->too_big;
 	free(r->body);
 	free(r);
 	*con_cls = NULL;
+#ifdef __GLIBC__
+	if (big)
+		malloc_trim(0);
+#else
+	(void)big;
+#endif
 }
 
 static void mhd_log(void *cls, const char *fmt, va_list ap)
@@ -413,6 +519,40 @@ static void mhd_log(void *cls, const char *fmt, va_list ap)
 	while (n && (msg[n - 1] == '\n' || msg[n - 1] == '\r'))
 		msg[--n] = '\0';
 	htd_log_warn("http: %s", msg);
+}
+
+static int hexval(char c)
+{
+	if (c >= '0' && c <= '9')
+		return c - '0';
+	if (c >= 'a' && c <= 'f')
+		return c - 'a' + 10;
+	if (c >= 'A' && c <= 'F')
+		return c - 'A' + 10;
+	return -1;
+}
+
+/* Unescape %HH in the URL path and query (libmicrohttpd's default, but
+ * "%00" is left as it is): a decoded NUL would cut the C string that the
+ * handlers see, so that "/index.html%00.png" served index.html and
+ * "/api/v1/simulations/1%00x" run 1.  Left encoded, such a path is simply
+ * not found (404) and such a value malformed (400). */
+static size_t unescape(void *cls, struct MHD_Connection *c, char *s)
+{
+	(void)cls;
+	(void)c;
+	char *w = s;
+	for (const char *p = s; *p; p++) {
+		int hi, lo;
+		if (p[0] == '%' && (hi = hexval(p[1])) >= 0 && (lo = hexval(p[2])) >= 0 && (hi | lo) != 0) {
+			*w++ = (char)(hi * 16 + lo);
+			p += 2;
+		} else {
+			*w++ = *p;
+		}
+	}
+	*w = '\0';
+	return (size_t)(w - s);
 }
 
 static char *dup_or_null(const char *s)
@@ -453,7 +593,9 @@ struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const
 	}
 	s->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, s, MHD_OPTION_EXTERNAL_LOGGER,
 				mhd_log, s, MHD_OPTION_SOCK_ADDR, &ss,
-				MHD_OPTION_NOTIFY_COMPLETED, on_completed, s, MHD_OPTION_CONNECTION_LIMIT, 512u,
+				MHD_OPTION_NOTIFY_COMPLETED, on_completed, s, MHD_OPTION_UNESCAPE_CALLBACK, unescape, s,
+				MHD_OPTION_NOTIFY_CONNECTION, on_connection, s,
+				MHD_OPTION_CONNECTION_LIMIT, 512u,
 				MHD_OPTION_PER_IP_CONNECTION_LIMIT, 256u, MHD_OPTION_CONNECTION_TIMEOUT, 30u,
 				MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)64 * 1024, MHD_OPTION_LISTEN_BACKLOG_SIZE, 256u,
 				MHD_OPTION_END);
@@ -476,6 +618,11 @@ void api_stop(struct api_server *s)
 	if (s->d) {
 		api__sse_free_all(s);
 		MHD_stop_daemon(s->d);
+	}
+	while (s->conns) { /* MHD_stop_daemon has said "closed" for each; in case not */
+		struct api_conn *k = s->conns;
+		s->conns = k->next;
+		free(k);
 	}
 	free((char *)s->cfg.addr);
 	free((char *)s->cfg.token);
@@ -527,6 +674,7 @@ static void run_mhd(struct api_server *s)
 /* Serve whatever is ready, and keep event streams alive. */
 void api_run(struct api_server *s)
 {
+	cut_slow(s);
 	if (s->nsse && api_now_ms() - s->last_keepalive_ms >= 15000) {
 		s->last_keepalive_ms = api_now_ms();
 		api__sse_wake(s);

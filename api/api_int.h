@@ -43,6 +43,7 @@ struct api_server {
 	int in_run;                /* inside MHD_run: handlers are running */
 	int wake_pending;          /* a change came in during MHD_run */
 	uint64_t http_count[600];  /* replies by status code */
+	struct api_conn *conns;    /* open connections, for the request deadline (api_http.c) */
 	struct {
 		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
 		double sum;                       /* seconds */
@@ -59,6 +60,7 @@ struct api_req {
 	char *body;         /* the request body (NUL-terminated), NULL if none */
 	size_t len, cap;
 	int too_big;        /* the body passed API_MAX_BODY */
+	size_t dropped;     /* bytes of it read and dropped since */
 	int64_t id;         /* the {id} of the route, 0 if none */
 	char name[48];      /* the {name} of the route, "" if none */
 	struct api_sse *sse; /* set when this request became an event stream */

@@ -13,3 +13,5 @@ s=$(date +%s.%N)
 echo "$(echo "$(date +%s.%N) - $s" | bc -l 2>/dev/null || echo '?') s"
 echo "== htatd over HTTP (bench/http.sh)"
 sh bench/http.sh "$BUILD"
+echo "== htatd under load: 10,000 stored runs (bench/load.sh)"
+sh bench/load.sh "$BUILD"

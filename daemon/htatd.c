@@ -62,6 +62,9 @@ struct htd_state {
 	int draining;               /* SIGTERM seen: no new claims */
 	double drain_deadline;      /* monotonic s when running runs are stopped */
 	int wake_scheduler;         /* runs were queued since the last look */
+	int64_t *unrecorded;        /* runs whose end the database refused (full, read-only) */
+	int nunrecorded;
+	double unrecorded_at;       /* monotonic s of the last retry */
 	uint64_t spawned, spawn_failures; /* counters for /metrics */
 };
 
@@ -161,12 +164,49 @@ static json_t *hook_health(void *ud)
 /* Scheduler                                                                 */
 /* ------------------------------------------------------------------------ */
 
+/* A run's end could not be written (the disk full or read-only): it is
+ * still "running" in the database with no worker behind it.  Remember it
+ * and queue it again once the database takes writes (retry_unrecorded),
+ * as a restart of htatd would (its attempt stays counted); without this it
+ * stayed "running" until the next restart. */
+static void unrecorded(struct htd_state *st, int64_t id)
+{
+	st->unrecorded = htd_xrealloc(st->unrecorded, (size_t)(st->nunrecorded + 1) * sizeof *st->unrecorded);
+	st->unrecorded[st->nunrecorded++] = id;
+}
+
+static void retry_unrecorded(struct htd_state *st)
+{
+	double t = mono();
+	if (st->nunrecorded == 0 || t - st->unrecorded_at < 1.0)
+		return;
+	st->unrecorded_at = t;
+	for (int i = 0; i < st->nunrecorded;) {
+		char err[Q_ERR_LEN] = "";
+		int64_t id = st->unrecorded[i];
+		int rc = q_requeue(st->q, id, 0, err);
+		if (rc == Q_EFULL || rc == Q_EREADONLY) {
+			i++; /* still refused: next time */
+			continue;
+		}
+		if (rc == 0)
+			htd_log_info("run %" PRId64 ": the database takes writes again: queued again", id);
+		else
+			htd_log_warn("run %" PRId64 ": cannot queue it again: %s", id, err);
+		st->unrecorded[i] = st->unrecorded[--st->nunrecorded];
+		st->wake_scheduler = 1;
+		api_changed(st->api);
+	}
+}
+
 static void fail_run(struct htd_state *st, int64_t id, const char *reason, const char *msg)
 {
 	char err[Q_ERR_LEN];
 	json_t *e = json_pack("{s:s, s:s}", "reason", reason, "message", msg);
-	if (q_finish_failed(st->q, id, now_ms(), e, err) != 0)
+	if (q_finish_failed(st->q, id, now_ms(), e, err) != 0) {
 		htd_log_error("run %" PRId64 ": cannot record its failure: %s", id, err);
+		unrecorded(st, id);
+	}
 	json_decref(e);
 }
 
@@ -248,6 +288,20 @@ static void read_progress(struct htd_state *st, struct htd_live *l)
 	write_progress(st, l, 0);
 }
 
+/* Whether a failed worker's message or stderr says an allocation was refused. */
+static int said_no_memory(json_t *error)
+{
+	static const char *const signs[] = {"out of memory", "failed to map segment", "Cannot allocate memory",
+					    "std::bad_alloc"};
+	const char *texts[2] = {json_string_value(json_object_get(error, "message")),
+				json_string_value(json_object_get(error, "stderr_tail"))};
+	for (int t = 0; t < 2; t++)
+		for (size_t i = 0; texts[t] && i < sizeof signs / sizeof signs[0]; i++)
+			if (strstr(texts[t], signs[i]))
+				return 1;
+	return 0;
+}
+
 /* A worker has exited with status: record how its run ended. */
 static void finished(struct htd_state *st, int idx, int status)
 {
@@ -296,15 +350,26 @@ static void finished(struct htd_state *st, int idx, int status)
 			snprintf(msg, sizeof msg, "%s (the worker's memory limit is %" PRIu64 " MB; it may have hit it)",
 				 m ? m : "killed", st->cfg.worker_mem_mb);
 			json_object_set_new(error, "message", json_string(msg));
+		} else if (WIFEXITED(status) && st->cfg.worker_mem_mb && said_no_memory(error)) {
+			/* an allocation refused under RLIMIT_AS that the worker
+			 * reported: "out of memory", or the dynamic loader's
+			 * "failed to map segment" (exit 127) when the limit is too
+			 * small for its libraries -- name the limit (limits.sh) */
+			const char *m = json_string_value(json_object_get(error, "message"));
+			char msg[512];
+			snprintf(msg, sizeof msg, "%s (out of memory: the worker's memory limit is %" PRIu64
+				 " MB, worker_mem_mb)", m ? m : "failed", st->cfg.worker_mem_mb);
+			json_object_set_new(error, "message", json_string(msg));
 		}
 		rc = q_finish_failed(st->q, l->id, now_ms(), error, err);
 		state = "failed";
 		const char *m = json_string_value(json_object_get(error, "message"));
 		htd_log_warn("run %" PRId64 ": failed after %.1f s: %s", l->id, secs, m ? m : "?");
 	}
-	if (rc != 0)
+	if (rc != 0) {
 		htd_log_error("run %" PRId64 ": cannot record its end (%s): %s", l->id, state, err);
-	else if (strcmp(state, "queued") != 0)
+		unrecorded(st, l->id);
+	} else if (strcmp(state, "queued") != 0)
 		api_observe_run(st->api, state, secs);
 	json_decref(summary);
 	json_decref(error);
@@ -661,6 +726,7 @@ int main(int argc, char **argv)
 		reap(&st);
 		api_run(st.api);
 		timers(&st);
+		retry_unrecorded(&st);
 		st.wake_scheduler = 1; /* cheap: one indexed query when there is room */
 	}
 	free(fds);
@@ -669,6 +735,7 @@ int main(int argc, char **argv)
 	q_close(st.q);
 	htd_models_free(st.models);
 	free(st.live);
+	free(st.unrecorded);
 	free(st.token);
 	return 0;
 }

@@ -145,11 +145,22 @@ static int64_t clock_ms(void)
 	return (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
 }
 
+static int dir_refuses_writes(const char *path);
+
 /* Map an SQLite result to a Q_E* code and say what failed. */
 static int sql_error(sqlite3 *db, int rc, const char *what, char *err)
 {
 	int code = Q_ESQL;
 	int sys = db ? sqlite3_system_errno(db) : 0;
+	/* SQLite takes the errno of an I/O error after the fact, and a failed
+	 * WAL write (SQLITE_IOERR_WRITE) often shows 0: a write refused by a
+	 * read-only file system then came out as Q_ESQL (HTTP 500).  Look at
+	 * the database's directory instead (storage.sh). */
+	if (sys == 0 && db && (rc & 0xff) == SQLITE_IOERR) {
+		const char *file = sqlite3_db_filename(db, "main");
+		if (file && *file && dir_refuses_writes(file))
+			sys = EROFS;
+	}
 	switch (rc & 0xff) {
 	case SQLITE_FULL:
 		code = Q_EFULL;
