@@ -47,6 +47,9 @@ st_cleanup() {
 trap st_cleanup EXIT
 trap 'st_cleanup 130' INT
 trap 'st_cleanup 143' TERM
+# the tmpfs must be unmounted even when the reader of the output goes away
+trap 'st_cleanup 129' HUP
+trap 'st_cleanup 141' PIPE
 
 # eq DESC GOT WANT
 eq() {
