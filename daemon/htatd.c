@@ -27,15 +27,18 @@
 #include "api.h"
 #include "htd.h"
 #include "q.h"
+#include "ex.h"
 #include "sim.h"
 #include "wk.h"
 
 #define PROGRESS_WRITE_S 0.25 /* at most one progress write per run this often */
 #define EXIT_USAGE 2
 
-/* One live worker. */
+/* One live worker: a local process (w) or a Slurm job (job). */
 struct htd_live {
-	struct wk_worker *w;  /* the process */
+	struct wk_worker *w;  /* the process; NULL for a Slurm job */
+	char job[EX_JOBID_LEN]; /* the Slurm job, "" for a local process */
+	char dir[PATH_MAX];   /* the run's directory */
 	int64_t id;           /* its run */
 	double started;       /* monotonic s */
 	double kill_at;       /* monotonic s of the SIGKILL after a TERM, 0 = none */
@@ -66,6 +69,8 @@ struct htd_state {
 	int nunrecorded;
 	double unrecorded_at;       /* monotonic s of the last retry */
 	uint64_t spawned, spawn_failures; /* counters for /metrics */
+	struct ex_slurm *slurm;     /* the slurm executor, NULL = local */
+	double slurm_next_poll;     /* monotonic s of the next poll of the cluster */
 };
 
 static double mono(void)
@@ -127,6 +132,13 @@ static void hook_cancel(void *ud, int64_t id)
 	if (l->canceled)
 		return;
 	l->canceled = 1;
+	if (!l->w) {
+		char e[EX_ERR_LEN] = "";
+		int rc = ex_slurm_cancel(st->slurm, l->job, e);
+		htd_log_info("run %" PRId64 ": canceled, scancel %s%s%s", id, l->job, rc == 0 ? "" : ": ", e);
+		st->slurm_next_poll = mono() + 0.5;
+		return;
+	}
 	l->kill_at = mono() + st->cfg.cancel_grace_s;
 	int rc = wk_signal(l->w, SIGTERM);
 	htd_log_info("run %" PRId64 ": canceled, SIGTERM to process group %d%s", id, (int)wk_pid(l->w),
@@ -210,6 +222,19 @@ static void fail_run(struct htd_state *st, int64_t id, const char *reason, const
 	json_decref(e);
 }
 
+/* A new entry of the live table (zeroed but for id, dir and times). */
+static struct htd_live *add_live(struct htd_state *st, int64_t id, const char *dir)
+{
+	st->live = htd_xrealloc(st->live, (size_t)(st->nlive + 1) * sizeof *st->live);
+	struct htd_live *l = &st->live[st->nlive++];
+	memset(l, 0, sizeof *l);
+	l->id = id;
+	snprintf(l->dir, sizeof l->dir, "%s", dir);
+	l->started = mono();
+	l->progress_at = l->started;
+	return l;
+}
+
 /* Start queued runs while there is room. */
 static void schedule(struct htd_state *st)
 {
@@ -227,6 +252,28 @@ static void schedule(struct htd_state *st)
 		char dir[PATH_MAX];
 		snprintf(dir, sizeof dir, "%s/%" PRId64, st->runs_dir, c.id);
 		wk_remove_dir(dir); /* a leftover of an earlier attempt */
+		if (st->slurm) {
+			char job[EX_JOBID_LEN] = "", e[EX_ERR_LEN] = "";
+			rc = ex_slurm_submit(st->slurm, c.id, dir, c.setup, job, e);
+			free(c.setup);
+			if (rc != 0) {
+				st->spawn_failures++;
+				htd_log_error("run %" PRId64 ": sbatch failed: %s", c.id, e);
+				fail_run(st, c.id, "spawn_failed", e);
+				api_changed(st->api);
+				continue;
+			}
+			st->spawned++;
+			struct htd_live *l = add_live(st, c.id, dir);
+			snprintf(l->job, sizeof l->job, "%s", job);
+			if (q_set_job(st->q, c.id, job, err) != 0)
+				htd_log_error("run %" PRId64 ": cannot record Slurm job %s: %s", c.id, job, err);
+			htd_log_info("run %" PRId64 ": submitted as Slurm job %s (attempt %d)", c.id, job, c.attempt);
+			if (q_cancel_requested(st->q, c.id) == 1)
+				hook_cancel(st, c.id);
+			api_changed(st->api);
+			continue;
+		}
 		struct wk_spec spec = {
 			.run_id = c.id,
 			.sim_path = st->cfg.sim_path,
@@ -249,13 +296,8 @@ static void schedule(struct htd_state *st)
 			continue;
 		}
 		st->spawned++;
-		st->live = htd_xrealloc(st->live, (size_t)(st->nlive + 1) * sizeof *st->live);
-		struct htd_live *l = &st->live[st->nlive++];
-		memset(l, 0, sizeof *l);
+		struct htd_live *l = add_live(st, c.id, dir);
 		l->w = w;
-		l->id = c.id;
-		l->started = mono();
-		l->progress_at = l->started;
 		q_set_pid(st->q, c.id, (int)wk_pid(w), err);
 		htd_log_info("run %" PRId64 ": started (attempt %d, pid %d)", c.id, c.attempt, (int)wk_pid(w));
 		if (q_cancel_requested(st->q, c.id) == 1)
@@ -282,9 +324,13 @@ static void write_progress(struct htd_state *st, struct htd_live *l, int force)
 static void read_progress(struct htd_state *st, struct htd_live *l)
 {
 	double p;
-	int rc;
-	while ((rc = wk_read_progress(l->w, &p)) == 1)
-		l->progress = p;
+	if (!l->w) {
+		if (ex_slurm_progress(l->dir, &p) == 1)
+			l->progress = p;
+	} else {
+		while (wk_read_progress(l->w, &p) == 1)
+			l->progress = p;
+	}
 	write_progress(st, l, 0);
 }
 
@@ -302,30 +348,27 @@ static int said_no_memory(json_t *error)
 	return 0;
 }
 
-/* A worker has exited with status: record how its run ended. */
-static void finished(struct htd_state *st, int idx, int status)
+/* Record how the run of live entry idx ended: bad = 0 with its summary and
+ * series, or 1 with error (status: the waitpid-style status, for the
+ * reasons of a local worker); then drop the entry.  requeue = 1: back to
+ * the queue (a shutdown, or Slurm preempted the job). */
+static void end_run(struct htd_state *st, int idx, int status, int bad, int requeue, json_t *summary,
+		    struct q_series *series, json_t *error)
 {
 	struct htd_live *l = &st->live[idx];
 	char err[Q_ERR_LEN] = "";
-	read_progress(st, l);
 	double secs = mono() - l->started;
-	json_t *summary = NULL, *error = NULL;
-	struct q_series *series = NULL;
-	int bad = wk_outcome(l->w, status, &summary, &series, &error);
-	if (bad < 0) {
-		error = json_pack("{s:s, s:s}", "reason", "bad_results", "message", strerror(-bad));
-		bad = 1;
-	}
 	const char *state;
 	int rc;
 	if (l->canceled && bad) {
 		rc = q_finish_canceled(st->q, l->id, now_ms(), err);
 		state = "canceled";
 		htd_log_info("run %" PRId64 ": canceled after %.1f s", l->id, secs);
-	} else if (l->shutdown && !l->timed_out && bad) {
+	} else if ((l->shutdown || requeue) && !l->timed_out && bad) {
 		rc = q_requeue(st->q, l->id, 1, err);
 		state = "queued";
-		htd_log_info("run %" PRId64 ": stopped by the shutdown, queued again", l->id);
+		htd_log_info("run %" PRId64 ": %s, queued again", l->id,
+			     requeue ? "Slurm could not finish its job" : "stopped by the shutdown");
 	} else if (!bad) {
 		rc = q_finish_done(st->q, l->id, now_ms(), summary, series, err);
 		state = "done";
@@ -336,6 +379,8 @@ static void finished(struct htd_state *st, int idx, int status)
 			snprintf(msg, sizeof msg, "exceeded the wall-time limit of %g s", st->cfg.run_timeout_s);
 			json_object_set_new(error, "reason", json_string("timeout"));
 			json_object_set_new(error, "message", json_string(msg));
+		} else if (!l->w) {
+			/* a Slurm job: the reason is Slurm's (slurm_poll) */
 		} else if (WIFSIGNALED(status) && WTERMSIG(status) == SIGXCPU) {
 			json_object_set_new(error, "reason", json_string("timeout"));
 			json_object_set_new(error, "message", json_string("exceeded the worker's CPU-time limit"));
@@ -375,11 +420,126 @@ static void finished(struct htd_state *st, int idx, int status)
 	json_decref(error);
 	q_series_free(series);
 	if (!st->cfg.keep_run_dirs && rc == 0)
-		wk_remove_dir(wk_dir(l->w));
+		wk_remove_dir(l->dir);
 	wk_free(l->w);
 	st->live[idx] = st->live[--st->nlive];
 	api_changed(st->api);
 	st->wake_scheduler = 1;
+}
+
+/* A local worker has exited with status. */
+static void finished(struct htd_state *st, int idx, int status)
+{
+	struct htd_live *l = &st->live[idx];
+	read_progress(st, l);
+	json_t *summary = NULL, *error = NULL;
+	struct q_series *series = NULL;
+	int bad = wk_outcome(l->w, status, &summary, &series, &error);
+	if (bad < 0) {
+		error = json_pack("{s:s, s:s}", "reason", "bad_results", "message", strerror(-bad));
+		bad = 1;
+	}
+	end_run(st, idx, status, bad, 0, summary, series, error);
+}
+
+/* Poll the cluster for the Slurm jobs of the live table (every poll_s). */
+static void slurm_poll(struct htd_state *st)
+{
+	double t = mono();
+	if (!st->slurm || t < st->slurm_next_poll)
+		return;
+	st->slurm_next_poll = t + ex_slurm_poll_s(st->slurm);
+	int n = 0;
+	for (int i = 0; i < st->nlive; i++)
+		n += st->live[i].w == NULL;
+	if (n == 0)
+		return;
+	struct ex_slurm_job *jobs = htd_xcalloc((size_t)n, sizeof *jobs);
+	int64_t *ids = htd_xcalloc((size_t)n, sizeof *ids);
+	int k = 0;
+	for (int i = 0; i < st->nlive; i++)
+		if (!st->live[i].w) {
+			snprintf(jobs[k].jobid, sizeof jobs[k].jobid, "%s", st->live[i].job);
+			ids[k++] = st->live[i].id;
+		}
+	char e[EX_ERR_LEN] = "";
+	if (ex_slurm_query(st->slurm, jobs, n, e) != 0) {
+		htd_log_warn("slurm: cannot query %d jobs: %s", n, e);
+		free(jobs);
+		free(ids);
+		return;
+	}
+	for (int j = 0; j < n; j++) {
+		struct htd_live *l = find_live(st, ids[j]);
+		if (!l)
+			continue;
+		read_progress(st, l);
+		if (!ex_slurm_final(jobs[j].state))
+			continue;
+		int idx = (int)(l - st->live);
+		char reason[32] = "", msg[256] = "";
+		enum ex_verdict v = ex_slurm_verdict(&jobs[j], reason, sizeof reason, msg, sizeof msg);
+		json_t *summary = NULL, *error = NULL;
+		struct q_series *series = NULL;
+		int status = W_EXITCODE(jobs[j].exit_code & 0xff, jobs[j].signal & 0x7f);
+		int bad = 1, requeue = 0;
+		if (v == EX_DONE) {
+			bad = wk_outcome_dir(l->dir, 0, &summary, &series, &error);
+			if (bad < 0) {
+				error = json_pack("{s:s, s:s}", "reason", "bad_results", "message", strerror(-bad));
+				bad = 1;
+			}
+		} else {
+			/* what the run's own files say (stderr tail, an invalid setup) */
+			wk_outcome_dir(l->dir, status ? status : W_EXITCODE(1, 0), &summary, &series, &error);
+			json_decref(summary);
+			summary = NULL;
+			q_series_free(series);
+			series = NULL;
+			if (!error)
+				error = json_object();
+			json_object_set_new(error, "reason", json_string(reason));
+			json_object_set_new(error, "message", json_string(msg));
+			json_object_set_new(error, "slurm_state", json_string(jobs[j].state));
+			json_object_set_new(error, "slurm_job", json_string(l->job));
+			requeue = v == EX_REQUEUE;
+			if (v == EX_CANCELED && !l->canceled)
+				htd_log_warn("run %" PRId64 ": Slurm job %s was canceled outside htatd", l->id, l->job);
+		}
+		htd_log_debug("run %" PRId64 ": Slurm job %s ended %s", l->id, l->job, jobs[j].state);
+		end_run(st, idx, status, bad, requeue, summary, series, error);
+	}
+	free(jobs);
+	free(ids);
+}
+
+/* At start-up with the slurm executor: follow the jobs an earlier htatd
+ * submitted; with the local one, queue their runs again. */
+static void attach_jobs(struct htd_state *st)
+{
+	struct q_job *jobs;
+	int n;
+	char err[Q_ERR_LEN] = "";
+	if (q_running_jobs(st->q, &jobs, &n, err) != 0) {
+		htd_log_error("cannot list the runs' Slurm jobs: %s", err);
+		return;
+	}
+	for (int i = 0; i < n; i++) {
+		if (!st->slurm) {
+			htd_log_warn("run %" PRId64 ": was Slurm job %s, but the executor is local: queued again",
+				     jobs[i].id, jobs[i].job_id);
+			q_requeue(st->q, jobs[i].id, 0, err);
+			continue;
+		}
+		char dir[PATH_MAX];
+		snprintf(dir, sizeof dir, "%s/%" PRId64, st->runs_dir, jobs[i].id);
+		struct htd_live *l = add_live(st, jobs[i].id, dir);
+		snprintf(l->job, sizeof l->job, "%s", jobs[i].job_id);
+		htd_log_info("run %" PRId64 ": following Slurm job %s again", l->id, l->job);
+		if (jobs[i].cancel)
+			hook_cancel(st, l->id);
+	}
+	free(jobs);
 }
 
 static void reap(struct htd_state *st)
@@ -390,7 +550,7 @@ static void reap(struct htd_state *st)
 		if (pid <= 0)
 			return;
 		for (int i = 0; i < st->nlive; i++)
-			if (wk_pid(st->live[i].w) == pid) {
+			if (st->live[i].w && wk_pid(st->live[i].w) == pid) {
 				finished(st, i, status);
 				break;
 			}
@@ -404,6 +564,17 @@ static void timers(struct htd_state *st)
 	for (int i = 0; i < st->nlive; i++) {
 		struct htd_live *l = &st->live[i];
 		write_progress(st, l, 0);
+		if (!l->w) {
+			/* a Slurm job: Slurm enforces --time; htatd's limit cancels it */
+			if (!l->timed_out && !l->canceled && t - l->started > st->cfg.run_timeout_s) {
+				char e[EX_ERR_LEN] = "";
+				l->timed_out = 1;
+				htd_log_warn("run %" PRId64 ": over its wall-time limit of %g s, scancel %s", l->id,
+					     st->cfg.run_timeout_s, l->job);
+				ex_slurm_cancel(st->slurm, l->job, e);
+			}
+			continue;
+		}
 		if (!l->timed_out && !l->canceled && !l->shutdown && t - l->started > st->cfg.run_timeout_s) {
 			l->timed_out = 1;
 			l->kill_at = t + st->cfg.cancel_grace_s;
@@ -648,9 +819,22 @@ int main(int argc, char **argv)
 	if (requeued || failed)
 		htd_log_info("runs left running by an earlier htatd: %d queued again, %d failed (attempts used up)",
 			     requeued, failed);
-	/* no worker of ours is alive now: leftover run directories are stale */
-	wk_remove_dir(st.runs_dir);
-	mkdir_p(st.runs_dir);
+	if (strcmp(st.cfg.executor, "slurm") == 0) {
+		struct ex_slurm_config sc;
+		htd_config_slurm(&st.cfg, &sc);
+		char e[EX_ERR_LEN] = "";
+		if (!(st.slurm = ex_slurm_new(&sc, e))) {
+			htd_log_error("executor slurm: %s", e);
+			return 1;
+		}
+		htd_log_info("executor slurm: partition %s, runs in %s (a filesystem the compute nodes must share)",
+			     sc.partition[0] ? sc.partition : "(default)", st.runs_dir);
+	} else {
+		/* no worker of ours is alive now: leftover run directories are stale */
+		wk_remove_dir(st.runs_dir);
+		mkdir_p(st.runs_dir);
+	}
+	attach_jobs(&st);
 
 	sigset_t mask;
 	sigemptyset(&mask);
@@ -693,14 +877,19 @@ int main(int argc, char **argv)
 	for (;;) {
 		if (st.wake_scheduler)
 			schedule(&st);
-		if (st.draining && st.nlive == 0)
+		int nlocal = 0;
+		for (int i = 0; i < st.nlive; i++)
+			nlocal += st.live[i].w != NULL;
+		/* Slurm jobs go on without htatd: a restarted htatd follows them */
+		if (st.draining && nlocal == 0)
 			break;
 		int n = 2 + st.nlive;
 		fds = htd_xrealloc(fds, (size_t)n * sizeof *fds);
 		fds[0] = (struct pollfd){.fd = st.sigfd, .events = POLLIN};
 		fds[1] = (struct pollfd){.fd = api_fd(st.api), .events = POLLIN};
 		for (int i = 0; i < st.nlive; i++)
-			fds[2 + i] = (struct pollfd){.fd = wk_progress_fd(st.live[i].w), .events = POLLIN};
+			fds[2 + i] = (struct pollfd){.fd = st.live[i].w ? wk_progress_fd(st.live[i].w) : -1,
+						     .events = POLLIN};
 		int timeout = api_timeout_ms(st.api);
 		if (st.nlive && (timeout < 0 || timeout > 250))
 			timeout = 250; /* progress writes, time limits */
@@ -721,9 +910,10 @@ int main(int argc, char **argv)
 			}
 		}
 		for (int i = 0; i < st.nlive; i++)
-			if (fds[2 + i].revents)
+			if (st.live[i].w && fds[2 + i].revents)
 				read_progress(&st, &st.live[i]);
 		reap(&st);
+		slurm_poll(&st);
 		api_run(st.api);
 		timers(&st);
 		retry_unrecorded(&st);
@@ -734,6 +924,9 @@ int main(int argc, char **argv)
 	api_stop(st.api);
 	q_close(st.q);
 	htd_models_free(st.models);
+	for (int i = 0; i < st.nlive; i++)
+		wk_free(st.live[i].w);
+	ex_slurm_free(st.slurm);
 	free(st.live);
 	free(st.unrecorded);
 	free(st.token);

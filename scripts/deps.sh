@@ -9,9 +9,10 @@ BUILD_PKGS="gcc g++ make pkg-config libsimbody-dev libjansson-dev libxml2-dev \
 libglpk-dev libnlopt-dev libgsl-dev libsundials-dev libsqlite3-dev libmicrohttpd-dev \
 libxlsxwriter-dev libjs-chart.js"
 # clang and libclang-rt-14-dev: make fuzz (libFuzzer's runtime is only a
-# Recommends of clang, and Recommends are not installed here)
+# Recommends of clang, and Recommends are not installed here); slurm-wlm and
+# munge: the slurm executor's test on a real single-node cluster
 TEST_PKGS="libcmocka-dev jq curl sqlite3 python3 python3-openpyxl procps bash wrk chromium \
-clang libclang-rt-14-dev"
+clang libclang-rt-14-dev slurm-wlm munge"
 
 case "${1:-test}" in
 build) want="$BUILD_PKGS" ;;
