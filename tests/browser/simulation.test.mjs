@@ -136,7 +136,11 @@ test('a run from the form goes queued -> running -> done, live', async () => {
   const run = (await api(htatd.url, `/api/v1/simulations/${formRunId}`)).json;
   assert.equal(run.state, 'done');
   assert.equal(run.label, 'form run');
-  assert.deepEqual(run.setup.hbe, { preset: 'ach-pvs14' });
+  // the stored setup names the preset and carries its mass properties
+  const preset = (await api(htatd.url, '/api/v1/options')).json.hbe_presets.find((p) => p.id === 'ach-pvs14');
+  assert.equal(run.setup.hbe.preset, 'ach-pvs14');
+  assert.equal(run.setup.hbe.mass_kg, preset.mass_kg);
+  assert.deepEqual(run.setup.hbe.com_m, preset.com_m);
   assert.equal(await page.getAttribute(`${row} .col-started time`, 'datetime'), run.started_at);
   assert.equal(await page.getAttribute(`${row} .col-finished time`, 'datetime'), run.finished_at);
   assert.equal(await page.getAttribute(`${row} .col-progress [role=progressbar]`, 'aria-valuenow'), '100');
@@ -213,7 +217,7 @@ test('a 4-value HBE mass sweep from the form', async () => {
 
 test('cancel a queued run and retry it from the queue', async () => {
   const ids = [];
-  for (let i = 0; i < 3; i++) {
+  for (let i = 0; i < 5; i++) { // five, so that the last one is surely still queued
     const r = await api(htatd.url, '/api/v1/simulations', { method: 'POST', body: quickSetup({ activity: 'walk', label: `c${i}` }) });
     assert.equal(r.status, 201);
     ids.push(r.json.id);
