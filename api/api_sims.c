@@ -191,23 +191,35 @@ static int idempotency(struct api_req *r, const char **key, char body_hash[17], 
 	return 0;
 }
 
+/* What both submissions do first: no query, not draining, a JSON object
+ * body, and the Idempotency-Key (a replay or a conflict is answered here).
+ * 0 with *body (json_decref it), *key and bh; 1 when it has replied (*rv). */
+static int post_prelude(struct api_req *r, json_t **body, const char **key, char bh[17], int *rv)
+{
+	if (api_query_only(r, (const char *const[]){NULL}, rv) != 0)
+		return 1;
+	if (r->s->draining) {
+		*rv = api_problem(r, 503, NULL, "htatd is shutting down and accepts no new runs");
+		return 1;
+	}
+	if (api_body_json(r, body, rv) != 0)
+		return 1;
+	if (idempotency(r, key, bh, rv)) {
+		json_decref(*body);
+		return 1;
+	}
+	return 0;
+}
+
 /* POST /api/v1/simulations: one setup, or {"simulations": [...]}. */
 int api_sims_post(struct api_req *r)
 {
 	int rv = 0;
 	json_t *body;
-	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
-		return rv;
-	if (r->s->draining)
-		return api_problem(r, 503, NULL, "htatd is shutting down and accepts no new runs");
-	if (api_body_json(r, &body, &rv) != 0)
-		return rv;
 	const char *key;
 	char bh[17];
-	if (idempotency(r, &key, bh, &rv)) {
-		json_decref(body);
+	if (post_prelude(r, &body, &key, bh, &rv))
 		return rv;
-	}
 	int prio;
 	if (parse_priority(r, body, &prio, &rv) != 0) {
 		json_decref(body);
@@ -263,18 +275,10 @@ int api_sweeps_post(struct api_req *r)
 {
 	int rv = 0;
 	json_t *body;
-	if (api_query_only(r, (const char *const[]){NULL}, &rv) != 0)
-		return rv;
-	if (r->s->draining)
-		return api_problem(r, 503, NULL, "htatd is shutting down and accepts no new runs");
-	if (api_body_json(r, &body, &rv) != 0)
-		return rv;
 	const char *key;
 	char bh[17];
-	if (idempotency(r, &key, bh, &rv)) {
-		json_decref(body);
+	if (post_prelude(r, &body, &key, bh, &rv))
 		return rv;
-	}
 	json_t *spec = json_deep_copy(body);
 	int prio;
 	if (parse_priority(r, body, &prio, &rv) != 0) {

@@ -8,6 +8,7 @@
  * a process, touches the database or HTTP, or keeps state between calls.
  */
 #include "wk.h"
+#include "wk_int.h"
 #include "q.h"
 
 #include <errno.h>
@@ -31,18 +32,6 @@
 /* The longest series.csv read (1 GiB). */
 #define WK_SERIES_MAX ((size_t)1 << 30)
 
-/* Fill err with a formatted message (when err is not NULL) and return rc. */
-static int fail(char *err, int rc, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static int fail(char *err, int rc, const char *fmt, ...)
-{
-	if (err) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(err, WK_ERR_LEN, fmt, ap);
-		va_end(ap);
-	}
-	return rc;
-}
 
 /* dir + "/" + name into buf; 0, or -ENAMETOOLONG. */
 static int path_in(char *buf, size_t size, const char *dir, const char *name)
@@ -243,14 +232,14 @@ static int load_results(const char *dir, json_t **summary, struct q_series **ser
 {
 	char path[PATH_MAX];
 	if (path_in(path, sizeof path, dir, "out/summary.json") != 0)
-		return fail(msg, -ENAMETOOLONG, "%s: path too long", dir);
+		return wk__fail(msg, -ENAMETOOLONG, "%s: path too long", dir);
 	json_error_t je;
 	json_t *s = json_load_file(path, JSON_REJECT_DUPLICATES, &je);
 	if (s == NULL)
-		return fail(msg, -EINVAL, "out/summary.json: %s", je.text);
+		return wk__fail(msg, -EINVAL, "out/summary.json: %s", je.text);
 	if (!json_is_object(s)) {
 		json_decref(s);
-		return fail(msg, -EINVAL, "out/summary.json: not a JSON object");
+		return wk__fail(msg, -EINVAL, "out/summary.json: not a JSON object");
 	}
 	char serr[WK_ERR_LEN];
 	struct q_series *q = NULL;
@@ -261,7 +250,7 @@ static int load_results(const char *dir, json_t **summary, struct q_series **ser
 		snprintf(serr, sizeof serr, "path too long");
 	if (rc != 0) {
 		json_decref(s);
-		return fail(msg, rc, "out/series.csv: %s", serr);
+		return wk__fail(msg, rc, "out/series.csv: %s", serr);
 	}
 	*summary = s;
 	*series = q;
@@ -421,30 +410,30 @@ static int split(char *p, char *end)
 int wk_series_load(const char *path, struct q_series **out, char *err)
 {
 	if (path == NULL || out == NULL)
-		return fail(err, -EINVAL, "wk_series_load: NULL argument");
+		return wk__fail(err, -EINVAL, "wk_series_load: NULL argument");
 	*out = NULL;
 	char *buf;
 	size_t len;
 	int cut;
 	int rc = read_part(path, WK_SERIES_MAX, 0, &buf, &len, &cut);
 	if (rc == -ENOMEM)
-		return fail(err, rc, "%s: out of memory", path);
+		return wk__fail(err, rc, "%s: out of memory", path);
 	if (rc != 0)
-		return fail(err, -EIO, "%s: %s", path, strerror(-rc));
+		return wk__fail(err, -EIO, "%s: %s", path, strerror(-rc));
 	if (len == WK_SERIES_MAX) {
 		free(buf);
-		return fail(err, -EINVAL, "%s: larger than 1 GiB", path);
+		return wk__fail(err, -EINVAL, "%s: larger than 1 GiB", path);
 	}
 	if (memchr(buf, '\0', len)) {
 		free(buf);
-		return fail(err, -EINVAL, "%s: contains a NUL byte", path);
+		return wk__fail(err, -EINVAL, "%s: contains a NUL byte", path);
 	}
 	size_t lines = 0;
 	for (size_t i = 0; i < len; i++)
 		lines += buf[i] == '\n';
 	if (lines >= INT_MAX) {
 		free(buf);
-		return fail(err, -EINVAL, "%s: too many lines", path);
+		return wk__fail(err, -EINVAL, "%s: too many lines", path);
 	}
 
 	/* The header. */
@@ -455,7 +444,7 @@ int wk_series_load(const char *path, struct q_series **out, char *err)
 		le--;
 	if (le == p) {
 		free(buf);
-		return fail(err, -EINVAL, "%s: line 1: empty header", path);
+		return wk__fail(err, -EINVAL, "%s: line 1: empty header", path);
 	}
 	char *hdr = p;
 	int n = split(p, le);
@@ -463,10 +452,10 @@ int wk_series_load(const char *path, struct q_series **out, char *err)
 	for (int c = 0; c < n; f += strlen(f) + 1, c++) {
 		if (f[0] == '\0') {
 			free(buf);
-			return fail(err, -EINVAL, "%s: line 1, column %d: empty channel name", path, c + 1);
+			return wk__fail(err, -EINVAL, "%s: line 1, column %d: empty channel name", path, c + 1);
 		}
 		if (c == 0 && strcmp(f, "time_s") != 0) {
-			rc = fail(err, -EINVAL, "%s: line 1, column 1: the first channel is '%.64s', not time_s", path,
+			rc = wk__fail(err, -EINVAL, "%s: line 1, column 1: the first channel is '%.64s', not time_s", path,
 			          f);
 			free(buf);
 			return rc;
@@ -475,7 +464,7 @@ int wk_series_load(const char *path, struct q_series **out, char *err)
 	struct q_series *s = series_new(hdr, n, lines);
 	if (s == NULL) {
 		free(buf);
-		return fail(err, -ENOMEM, "%s: out of memory", path);
+		return wk__fail(err, -ENOMEM, "%s: out of memory", path);
 	}
 
 	/* The rows. */
@@ -490,7 +479,7 @@ int wk_series_load(const char *path, struct q_series **out, char *err)
 			le--;
 		int m = split(p, le);
 		if (m != n || le == p) {
-			rc = fail(err, -EINVAL, "%s: line %d: %d columns, the header has %d", path, lineno,
+			rc = wk__fail(err, -EINVAL, "%s: line %d: %d columns, the header has %d", path, lineno,
 			          le == p ? 0 : m, n);
 			goto bad;
 		}
@@ -500,7 +489,7 @@ int wk_series_load(const char *path, struct q_series **out, char *err)
 			char *e = (char *)f;
 			double v = f[0] != '\0' && f[0] != ' ' && f[0] != '\t' ? strtod(f, &e) : NAN;
 			if (e == f || *e != '\0' || !isfinite(v)) {
-				rc = fail(err, -EINVAL, "%s: line %d, column %d: '%.32s' is not a finite number", path,
+				rc = wk__fail(err, -EINVAL, "%s: line %d, column %d: '%.32s' is not a finite number", path,
 				          lineno, c + 1, f);
 				goto bad;
 			}

@@ -14,6 +14,9 @@
  */
 #include "ex.h"
 #include "wk.h"
+#include "wk_int.h"
+
+_Static_assert(EX_ERR_LEN == WK_ERR_LEN, "wk__fail writes WK_ERR_LEN bytes into EX_ERR_LEN buffers");
 
 #include <ctype.h>
 #include <errno.h>
@@ -59,18 +62,6 @@ struct cmd_result {
 	char err[EX_ERRTEXT_MAX]; /* the start of stderr, NUL-terminated */
 };
 
-/* Fill err with a formatted message (when err is not NULL) and return rc. */
-static int fail(char *err, int rc, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static int fail(char *err, int rc, const char *fmt, ...)
-{
-	if (err) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(err, EX_ERR_LEN, fmt, ap);
-		va_end(ap);
-	}
-	return rc;
-}
 
 /* Milliseconds of the monotonic clock. */
 static long long now_ms(void)
@@ -146,24 +137,24 @@ static int find_cmd(const char *bin_dir, const char *name, char out[PATH_MAX])
 struct ex_slurm *ex_slurm_new(const struct ex_slurm_config *c, char *err)
 {
 	if (c == NULL) {
-		fail(err, -EINVAL, "slurm: no configuration");
+		wk__fail(err, -EINVAL, "slurm: no configuration");
 		return NULL;
 	}
 	if (c->poll_s < 0 || c->time_limit_min < 0 || c->mem_mb < 0) {
-		fail(err, -EINVAL, "slurm: poll_s, time_limit_min and mem_mb must not be negative");
+		wk__fail(err, -EINVAL, "slurm: poll_s, time_limit_min and mem_mb must not be negative");
 		return NULL;
 	}
 	if (!safe_name(c->partition) || !safe_name(c->account)) {
-		fail(err, -EINVAL, "slurm: the partition and the account may hold only letters, digits and _-.,");
+		wk__fail(err, -EINVAL, "slurm: the partition and the account may hold only letters, digits and _-.,");
 		return NULL;
 	}
 	if (c->sim_path[0] == '\0' || strpbrk(c->sim_path, "\n\r") || strpbrk(c->models_dir, "\n\r")) {
-		fail(err, -EINVAL, "slurm: sim_path is required, and no path may contain a line break");
+		wk__fail(err, -EINVAL, "slurm: sim_path is required, and no path may contain a line break");
 		return NULL;
 	}
 	struct ex_slurm *s = calloc(1, sizeof *s);
 	if (s == NULL) {
-		fail(err, -ENOMEM, "slurm: out of memory");
+		wk__fail(err, -ENOMEM, "slurm: out of memory");
 		return NULL;
 	}
 	s->c = *c;
@@ -174,9 +165,9 @@ struct ex_slurm *ex_slurm_new(const struct ex_slurm_config *c, char *err)
 		int rc = find_cmd(c->bin_dir, cmd_names[i], s->cmd[i]);
 		if (rc != 0) {
 			if (c->bin_dir[0])
-				fail(err, rc, "slurm: %s/%s: %s", c->bin_dir, cmd_names[i], strerror(-rc));
+				wk__fail(err, rc, "slurm: %s/%s: %s", c->bin_dir, cmd_names[i], strerror(-rc));
 			else
-				fail(err, rc, "slurm: %s is not in $PATH (is slurm-client installed?)", cmd_names[i]);
+				wk__fail(err, rc, "slurm: %s is not in $PATH (is slurm-client installed?)", cmd_names[i]);
 			free(s);
 			return NULL;
 		}
@@ -321,7 +312,7 @@ static int run_cmd(const struct ex_slurm *s, int which, const char *const *args,
 		nargs++;
 	char **argv = calloc(nargs + 2, sizeof *argv);
 	if (argv == NULL)
-		return fail(err, -ENOMEM, "%s: out of memory", name);
+		return wk__fail(err, -ENOMEM, "%s: out of memory", name);
 	argv[0] = (char *)s->cmd[which];
 	for (size_t i = 0; i < nargs; i++)
 		argv[i + 1] = (char *)args[i];
@@ -330,13 +321,13 @@ static int run_cmd(const struct ex_slurm *s, int which, const char *const *args,
 	char *out = NULL, *etext = NULL;
 	size_t outlen = 0, outcap = 0, elen = 0, ecap = 0;
 	if (pipe2(op, O_CLOEXEC) != 0 || pipe2(ep, O_CLOEXEC) != 0 || pipe2(sp, O_CLOEXEC) != 0) {
-		rc = fail(err, -errno, "%s: pipe: %s", name, strerror(errno));
+		rc = wk__fail(err, -errno, "%s: pipe: %s", name, strerror(errno));
 		goto out;
 	}
 	/* the status pipe's write end above every other fd of ours that the child needs */
 	int hi = fcntl(sp[1], F_DUPFD_CLOEXEC, 3);
 	if (hi < 0) {
-		rc = fail(err, -errno, "%s: fcntl: %s", name, strerror(errno));
+		rc = wk__fail(err, -errno, "%s: fcntl: %s", name, strerror(errno));
 		goto out;
 	}
 	close(sp[1]);
@@ -350,7 +341,7 @@ static int run_cmd(const struct ex_slurm *s, int which, const char *const *args,
 	int fork_errno = errno;
 	sigprocmask(SIG_SETMASK, &old, NULL);
 	if (pid < 0) {
-		rc = fail(err, -fork_errno, "%s: fork: %s", name, strerror(fork_errno));
+		rc = wk__fail(err, -fork_errno, "%s: fork: %s", name, strerror(fork_errno));
 		goto out;
 	}
 	close(op[1]);
@@ -360,7 +351,7 @@ static int run_cmd(const struct ex_slurm *s, int which, const char *const *args,
 	int e = read_status(sp[0]);
 	if (e != 0) {
 		wait_for(pid);
-		rc = fail(err, -e, "%s: cannot run %s: %s", name, s->cmd[which], strerror(e));
+		rc = wk__fail(err, -e, "%s: cannot run %s: %s", name, s->cmd[which], strerror(e));
 		goto out;
 	}
 	fcntl(op[0], F_SETFL, fcntl(op[0], F_GETFL) | O_NONBLOCK);
@@ -390,20 +381,20 @@ static int run_cmd(const struct ex_slurm *s, int which, const char *const *args,
 		kill(-pid, SIGKILL);
 		kill(pid, SIGKILL);
 		wait_for(pid);
-		rc = fail(err, -ETIMEDOUT, "%s: no answer within %d ms; killed", name, s->timeout_ms);
+		rc = wk__fail(err, -ETIMEDOUT, "%s: no answer within %d ms; killed", name, s->timeout_ms);
 		goto out;
 	}
 	/* both pipes are closed: the command has ended (or is about to) */
 	int status = wait_for(pid);
 	if (status == -1) {
-		rc = fail(err, -ECHILD, "%s: its exit status was taken by someone else", name);
+		rc = wk__fail(err, -ECHILD, "%s: its exit status was taken by someone else", name);
 		goto out;
 	}
 	r->status = status;
 	if (out == NULL)
 		out = calloc(1, 1);
 	if (out == NULL) {
-		rc = fail(err, -ENOMEM, "%s: out of memory", name);
+		rc = wk__fail(err, -ENOMEM, "%s: out of memory", name);
 		goto out;
 	}
 	out[outlen] = '\0';
@@ -462,8 +453,8 @@ static int cmd_failed(const char *name, const struct cmd_result *r, char *err)
 	             ? -EAGAIN
 	             : -EIO;
 	if (WIFEXITED(r->status))
-		return fail(err, rc, "%s: exit %d: %s", name, WEXITSTATUS(r->status), said[0] ? said : "(no message)");
-	return fail(err, rc, "%s: killed by signal %d: %s", name, WIFSIGNALED(r->status) ? WTERMSIG(r->status) : 0,
+		return wk__fail(err, rc, "%s: exit %d: %s", name, WEXITSTATUS(r->status), said[0] ? said : "(no message)");
+	return wk__fail(err, rc, "%s: killed by signal %d: %s", name, WIFSIGNALED(r->status) ? WTERMSIG(r->status) : 0,
 	            said[0] ? said : "(no message)");
 }
 
@@ -717,35 +708,35 @@ int ex_slurm_submit(struct ex_slurm *s, int64_t run_id, const char *run_dir, con
                     char jobid[EX_JOBID_LEN], char *err)
 {
 	if (s == NULL || run_dir == NULL || run_dir[0] == '\0' || setup_json == NULL || jobid == NULL)
-		return fail(err, -EINVAL, "ex_slurm_submit: run_dir and setup_json are required");
+		return wk__fail(err, -EINVAL, "ex_slurm_submit: run_dir and setup_json are required");
 	if (strpbrk(run_dir, "\n\r"))
-		return fail(err, -EINVAL, "%s: a run directory with a line break cannot go into a job script", run_dir);
+		return wk__fail(err, -EINVAL, "%s: a run directory with a line break cannot go into a job script", run_dir);
 	char dir[PATH_MAX], sim[PATH_MAX], script[PATH_MAX + 16];
 	int rc = absolute(run_dir, dir);
 	if (rc == 0)
 		rc = absolute(s->c.sim_path, sim);
 	if (rc != 0)
-		return fail(err, rc, "%s: %s", run_dir, strerror(-rc));
+		return wk__fail(err, rc, "%s: %s", run_dir, strerror(-rc));
 	if (strlen(dir) + 16 >= PATH_MAX)
-		return fail(err, -ENAMETOOLONG, "%s: %s", dir, strerror(ENAMETOOLONG));
+		return wk__fail(err, -ENAMETOOLONG, "%s: %s", dir, strerror(ENAMETOOLONG));
 	rc = mkdir_p(dir, 0700);
 	if (rc != 0)
-		return fail(err, rc, "%s: cannot create the run directory: %s", dir, strerror(-rc));
+		return wk__fail(err, rc, "%s: cannot create the run directory: %s", dir, strerror(-rc));
 	rc = remove_out(dir);
 	if (rc != 0)
-		return fail(err, rc, "%s/out: cannot remove the old results: %s", dir, strerror(-rc));
+		return wk__fail(err, rc, "%s/out: cannot remove the old results: %s", dir, strerror(-rc));
 	rc = write_file(dir, "progress", "", 0600);
 	if (rc == 0)
 		rc = write_file(dir, "setup.json", setup_json, 0600);
 	if (rc != 0)
-		return fail(err, rc, "%s: %s", dir, strerror(-rc));
+		return wk__fail(err, rc, "%s: %s", dir, strerror(-rc));
 	char *text = job_script(s, run_id, dir, sim);
 	if (text == NULL)
-		return fail(err, -ENOMEM, "%s: out of memory", dir);
+		return wk__fail(err, -ENOMEM, "%s: out of memory", dir);
 	rc = write_file(dir, "job.sh", text, 0700);
 	free(text);
 	if (rc != 0)
-		return fail(err, rc, "%s/job.sh: %s", dir, strerror(-rc));
+		return wk__fail(err, rc, "%s/job.sh: %s", dir, strerror(-rc));
 	snprintf(script, sizeof script, "%s/job.sh", dir);
 	const char *args[] = {"--parsable", script, NULL};
 	struct cmd_result r;
@@ -757,7 +748,7 @@ int ex_slurm_submit(struct ex_slurm *s, int64_t run_id, const char *run_dir, con
 	else if (parse_parsable(r.out, jobid) != 0) {
 		char said[EX_ERR_LEN];
 		one_line(r.out, said, sizeof said);
-		rc = fail(err, -EPROTO, "sbatch: no job id in its answer: '%.160s'", said);
+		rc = wk__fail(err, -EPROTO, "sbatch: no job id in its answer: '%.160s'", said);
 	}
 	free(r.out);
 	return rc;
@@ -890,11 +881,11 @@ int ex_slurm_query(struct ex_slurm *s, struct ex_slurm_job *jobs, int n, char *e
 	if (n <= 0)
 		return 0;
 	if (s == NULL || jobs == NULL)
-		return fail(err, -EINVAL, "ex_slurm_query: no jobs");
+		return wk__fail(err, -EINVAL, "ex_slurm_query: no jobs");
 	size_t listlen = 0;
 	for (int i = 0; i < n; i++) {
 		if (!valid_jobid(jobs[i].jobid))
-			return fail(err, -EINVAL, "ex_slurm_query: '%.32s' is not a Slurm job id", jobs[i].jobid);
+			return wk__fail(err, -EINVAL, "ex_slurm_query: '%.32s' is not a Slurm job id", jobs[i].jobid);
 		listlen += strlen(jobs[i].jobid) + 1;
 	}
 	struct ex_slurm_job *tmp = calloc((size_t)n, sizeof *tmp);
@@ -904,7 +895,7 @@ int ex_slurm_query(struct ex_slurm *s, struct ex_slurm_job *jobs, int n, char *e
 		free(tmp);
 		free(seen);
 		free(list);
-		return fail(err, -ENOMEM, "ex_slurm_query: out of memory");
+		return wk__fail(err, -ENOMEM, "ex_slurm_query: out of memory");
 	}
 	size_t off = 0;
 	for (int i = 0; i < n; i++) {
@@ -1056,7 +1047,7 @@ enum ex_verdict ex_slurm_verdict(const struct ex_slurm_job *j, char *reason, siz
 int ex_slurm_cancel(struct ex_slurm *s, const char *jobid, char *err)
 {
 	if (s == NULL || jobid == NULL || !valid_jobid(jobid))
-		return fail(err, -EINVAL, "ex_slurm_cancel: '%.32s' is not a Slurm job id", jobid ? jobid : "");
+		return wk__fail(err, -EINVAL, "ex_slurm_cancel: '%.32s' is not a Slurm job id", jobid ? jobid : "");
 	const char *args[] = {jobid, NULL};
 	struct cmd_result r;
 	int rc = run_cmd(s, CMD_SCANCEL, args, &r, err);

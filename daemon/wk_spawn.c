@@ -11,6 +11,7 @@
  * between fork and exec the child calls only async-signal-safe functions.
  */
 #include "wk.h"
+#include "wk_int.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -46,9 +47,9 @@ struct wk_worker {
 	int overlong;               /* the current line outgrew line: drop it at its '\n' */
 };
 
-/* Fill err with a formatted message (when err is not NULL) and return rc. */
-static int fail(char *err, int rc, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static int fail(char *err, int rc, const char *fmt, ...)
+/* Fill err (WK_ERR_LEN bytes, when not NULL) with a formatted message and
+ * return rc; shared by the wk_ files (wk_int.h). */
+int wk__fail(char *err, int rc, const char *fmt, ...)
 {
 	if (err) {
 		va_list ap;
@@ -310,28 +311,28 @@ int wk_spawn(const struct wk_spec *spec, struct wk_worker **out, char *err)
 {
 	if (spec == NULL || out == NULL || spec->sim_path == NULL || spec->run_dir == NULL ||
 	    spec->setup_json == NULL || spec->sim_path[0] == '\0' || spec->run_dir[0] == '\0')
-		return fail(err, -EINVAL, "wk_spawn: sim_path, run_dir and setup_json are required");
+		return wk__fail(err, -EINVAL, "wk_spawn: sim_path, run_dir and setup_json are required");
 	*out = NULL;
 	int rc = mkdir_p(spec->run_dir, 0700);
 	if (rc != 0)
-		return fail(err, rc, "%s: cannot create the run directory: %s", spec->run_dir, strerror(-rc));
+		return wk__fail(err, rc, "%s: cannot create the run directory: %s", spec->run_dir, strerror(-rc));
 	/* Results of an earlier attempt in this directory must not pass for this one's. */
 	char *stale = join(spec->run_dir, "out");
 	if (stale == NULL)
-		return fail(err, -ENOMEM, "%s: out of memory", spec->run_dir);
+		return wk__fail(err, -ENOMEM, "%s: out of memory", spec->run_dir);
 	rc = wk_remove_dir(stale);
 	if (rc != 0 && rc != -ENOENT) {
-		fail(err, rc, "%s: cannot remove the old results: %s", stale, strerror(-rc));
+		wk__fail(err, rc, "%s: cannot remove the old results: %s", stale, strerror(-rc));
 		free(stale);
 		return rc;
 	}
 	free(stale);
 	char *setup = join(spec->run_dir, "setup.json");
 	if (setup == NULL)
-		return fail(err, -ENOMEM, "%s: out of memory", spec->run_dir);
+		return wk__fail(err, -ENOMEM, "%s: out of memory", spec->run_dir);
 	rc = write_text(setup, spec->setup_json);
 	if (rc != 0) {
-		fail(err, rc, "%s: %s", setup, strerror(-rc));
+		wk__fail(err, rc, "%s: %s", setup, strerror(-rc));
 		free(setup);
 		return rc;
 	}
@@ -345,11 +346,11 @@ int wk_spawn(const struct wk_spec *spec, struct wk_worker **out, char *err)
 		w->dir = strdup(spec->run_dir);
 	int sp[2] = {-1, -1}, pp[2] = {-1, -1};
 	if (w == NULL || w->dir == NULL || path == NULL || envp == NULL) {
-		rc = fail(err, -ENOMEM, "%s: out of memory", spec->sim_path);
+		rc = wk__fail(err, -ENOMEM, "%s: out of memory", spec->sim_path);
 		goto out;
 	}
 	if (pipe2(sp, O_CLOEXEC) != 0 || pipe2(pp, O_CLOEXEC) != 0) {
-		rc = fail(err, -errno, "%s: pipe: %s", spec->sim_path, strerror(errno));
+		rc = wk__fail(err, -errno, "%s: pipe: %s", spec->sim_path, strerror(errno));
 		goto out;
 	}
 	char *argv[] = {path,
@@ -373,7 +374,7 @@ int wk_spawn(const struct wk_spec *spec, struct wk_worker **out, char *err)
 	int fork_errno = errno;
 	sigprocmask(SIG_SETMASK, &old, NULL);
 	if (pid < 0) {
-		rc = fail(err, -fork_errno, "%s: fork: %s", spec->sim_path, strerror(fork_errno));
+		rc = wk__fail(err, -fork_errno, "%s: fork: %s", spec->sim_path, strerror(fork_errno));
 		goto out;
 	}
 	close(sp[1]);
@@ -383,11 +384,11 @@ int wk_spawn(const struct wk_spec *spec, struct wk_worker **out, char *err)
 	if (e != 0) {
 		while (waitpid(pid, NULL, 0) < 0 && errno == EINTR)
 			;
-		rc = fail(err, -e, "%s: cannot start the worker: %s", spec->sim_path, strerror(e));
+		rc = wk__fail(err, -e, "%s: cannot start the worker: %s", spec->sim_path, strerror(e));
 		goto out;
 	}
 	if (fcntl(pp[0], F_SETFL, fcntl(pp[0], F_GETFL) | O_NONBLOCK) != 0) {
-		rc = fail(err, -errno, "%s: progress pipe: %s", spec->sim_path, strerror(errno));
+		rc = wk__fail(err, -errno, "%s: progress pipe: %s", spec->sim_path, strerror(errno));
 		kill(-pid, SIGKILL);
 		while (waitpid(pid, NULL, 0) < 0 && errno == EINTR)
 			;
