@@ -189,7 +189,7 @@ test check: deps
 
 .PHONY: test-run
 test-run: $(BUILD)/htat-sim $(BUILD)/htatd $(TEST_BIN) $(if $(HAVE_CLANG),$(FUZZ_BIN))
-	$(Q)FUZZ_SECONDS=$(FUZZ_SECONDS) sh tests/run.sh $(BUILD)
+	$(Q)HTAT_SANITIZE=$(SANITIZE) FUZZ_SECONDS=$(FUZZ_SECONDS) sh tests/run.sh $(BUILD)
 
 bench: deps
 	$(Q)$(MAKE) --no-print-directory bench-run

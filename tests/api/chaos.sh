@@ -15,14 +15,17 @@
 #     results or series row belongs to a missing run.
 # The database is only read (sqlite3 -readonly).  max_attempts = 25: a run
 # can be cut by at most 20 kills, so none may fail with daemon_restart.
-# Bounded: fails when the whole test takes over HTAT_CHAOS_LIMIT_S (150 s).
+# Bounded: fails when the whole test takes over HTAT_CHAOS_LIMIT_S (150 s;
+# 3 x 150 s in a sanitizer build, $HTAT_SANITIZE set by make test, where
+# ASan slows every run several times -- 3, not more, to stay under the
+# 600 s that tests/run.sh allows one test).
 #
 # Usage: HTAT_SIM=BUILD/htat-sim sh tests/api/chaos.sh   (TAP)
 . "$(dirname "$0")/lib-life.sh"
 life_init
 
 KILLS=${HTAT_CHAOS_KILLS:-20}
-LIMIT_S=${HTAT_CHAOS_LIMIT_S:-150}
+LIMIT_S=${HTAT_CHAOS_LIMIT_S:-$([ -n "${HTAT_SANITIZE:-}" ] && echo 450 || echo 150)}
 SEED=${HTAT_CHAOS_SEED:-$(($$ + $(date +%s) % 100000))}
 diag "seed $SEED (HTAT_CHAOS_SEED=$SEED repeats the kill times), $KILLS kills, limit $LIMIT_S s"
 

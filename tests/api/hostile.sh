@@ -57,8 +57,18 @@ checks "at least 200 hostile cases ran ($CASES)" '[ "$CASES" -ge 200 ]'
 checks "htatd is still alive" 'pid_alive "$PID"'
 RSS1=$(rss)
 diag "VmRSS after the cases: $RSS1 kB (before $RSS0 kB)"
-checks "htatd's RSS after is within 10 % of before ($RSS0 -> $RSS1 kB)" \
-	'[ -n "$RSS1" ] && [ $((RSS1 * 100)) -le $((RSS0 * 110)) ] && [ $((RSS1 * 100)) -ge $((RSS0 * 90)) ]'
+case ${HTAT_SANITIZE:-} in
+*address* | 1)
+	# AddressSanitizer keeps freed memory in its quarantine (and adds
+	# shadow memory), so RSS grows with every request however little leaks
+	TAP_N=$((TAP_N + 1))
+	echo "ok $TAP_N - htatd's RSS after is within 10 % of before ($RSS0 -> $RSS1 kB) # SKIP AddressSanitizer build (HTAT_SANITIZE=$HTAT_SANITIZE): its quarantine of freed memory grows RSS; leaks are LeakSanitizer's to report"
+	;;
+*)
+	checks "htatd's RSS after is within 10 % of before ($RSS0 -> $RSS1 kB)" \
+		'[ -n "$RSS1" ] && [ $((RSS1 * 100)) -le $((RSS0 * 110)) ] && [ $((RSS1 * 100)) -ge $((RSS0 * 90)) ]'
+	;;
+esac
 health
 checks "/healthz answers 200 ok" '[ "$CODE" = 200 ] && [ "$(jf .status)" = ok ]'
 if submit && wait_state "$SID" done 60; then ok "a run submitted after the cases is done"; else nok "a run submitted after the cases is done ($RSTATE)"; fi

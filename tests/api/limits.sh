@@ -54,6 +54,20 @@ failed_with() {
 	diag "message: $_m"
 }
 
+# In an AddressSanitizer build ($HTAT_SANITIZE, set by make test) the
+# memory cases cannot work: ASan reserves terabytes of address space, so
+# htatd applies no RLIMIT_AS to its workers (WK_LIMIT_AS in daemon/wk.h)
+# and `ulimit -v` only makes htat-sim's ASan runtime fail to start.
+case ${HTAT_SANITIZE:-} in
+*address* | 1) ASAN=1 ;;
+*) ASAN= ;;
+esac
+if [ -n "$ASAN" ]; then
+	for c in "worker_mem_mb = 40" "memory at run time"; do
+		TAP_N=$((TAP_N + 1))
+		echo "ok $TAP_N - $c # SKIP AddressSanitizer build (HTAT_SANITIZE=$HTAT_SANITIZE): RLIMIT_AS is not applied to workers (WK_LIMIT_AS = 0), ASan reserves terabytes of address space"
+	done
+else
 # ------------------------------------------------- memory: 40 MB ---
 printf 'worker_mem_mb = 40\n' >"$T/mem40.conf"
 life_start --workers 1 --config "$T/mem40.conf" || { nok "htatd starts (worker_mem_mb = 40)"; life_done; }
@@ -99,6 +113,7 @@ else
 	healthy "worker_mem_mb = $MB"
 	life_stop
 fi
+fi # not ASan
 
 # -------------------------------------------------- time: 1 s ---
 printf 'run_timeout_s = 1\ncancel_grace_s = 1\n' >"$T/time.conf"

@@ -175,10 +175,19 @@ int ftruncate64(int fd, off64_t o)
 }
 EOF
 SHIM=
-if command -v "${CC:-cc}" >/dev/null 2>&1 &&
+SHIM_WHY=
+case ${HTAT_SANITIZE:-} in
+*address* | 1)
+	# an ASan htatd refuses to start with a library preloaded ahead of
+	# ASan's runtime ("ASan runtime does not come first")
+	SHIM_WHY="AddressSanitizer build (HTAT_SANITIZE=$HTAT_SANITIZE): the LD_PRELOAD shim cannot be loaded ahead of ASan's runtime"
+	;;
+esac
+if [ -z "$SHIM_WHY" ] && command -v "${CC:-cc}" >/dev/null 2>&1 &&
 	"${CC:-cc}" -shared -fPIC -O1 -o "$T/rofault.so" "$T/rofault.c" -ldl 2>"$T/cc.err"; then
 	SHIM=$T/rofault.so
 fi
+[ -n "$SHIM" ] || [ -n "$SHIM_WHY" ] || SHIM_WHY="no C compiler for the LD_PRELOAD shim ($(head -n 1 "$T/cc.err" 2>/dev/null))"
 
 # a wrapper that waits (for a run that ends while the disk is full), unless $T/nodelay
 life_wrapper || { nok "the simulator wrapper"; life_done; }
@@ -263,7 +272,7 @@ eq "full disk: integrity_check is ok after" "$(db 'PRAGMA integrity_check')" ok
 if [ -z "$SHIM" ]; then
 	for c in "read-only: POST answers 503" "read-only: recovers"; do
 		TAP_N=$((TAP_N + 1))
-		echo "ok $TAP_N - $c # SKIP no C compiler for the LD_PRELOAD shim ($(head -n 1 "$T/cc.err" 2>/dev/null))"
+		echo "ok $TAP_N - $c # SKIP $SHIM_WHY"
 	done
 else
 	if mount -o remount,ro "$MNT" 2>/dev/null; then

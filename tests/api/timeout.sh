@@ -65,17 +65,26 @@ grep -q "run $id: still there after SIGTERM, SIGKILL" "$T/htatd.log"
 check "htatd's log shows the SIGKILL after the grace" [ $? -eq 0 ]
 rm -f "$T/ignoreterm"
 
-# a real run (~0.3 s) is under the limit
+# a real run (~0.3 s) is under the limit -- not in a sanitizer build
+# ($HTAT_SANITIZE, set by make test), where the same run takes ~2 s, over
+# the 1 s limit that the cases above need
 : >"$T/nodelay"
-submit
-if [ -n "$SID" ] && wait_state "$SID" done 10; then
-	ok "a short run under the 1 s limit ends done"
+if [ -n "${HTAT_SANITIZE:-}" ]; then
+	TAP_N=$((TAP_N + 1))
+	echo "ok $TAP_N - a short run under the 1 s limit ends done # SKIP sanitizer build (HTAT_SANITIZE=$HTAT_SANITIZE): a real run takes over 1 s"
+	NDONE=0
 else
-	nok "a short run under the 1 s limit ends done (got $RSTATE: $(jf .error))"
+	submit
+	if [ -n "$SID" ] && wait_state "$SID" done 10; then
+		ok "a short run under the 1 s limit ends done"
+	else
+		nok "a short run under the 1 s limit ends done (got $RSTATE: $(jf .error))"
+	fi
+	NDONE=1
 fi
 health
-checks "/healthz: 1 done, 2 failed, nothing running (got $(printf '%s' "$BODY" | jq -c .queue 2>/dev/null))" \
-	'[ "$CODE" = 200 ] && [ "$(jf ".queue | [.done, .failed, .running, .queued] | map(tostring) | join(\" \")")" = "1 2 0 0" ]'
+checks "/healthz: $NDONE done, 2 failed, nothing running (got $(printf '%s' "$BODY" | jq -c .queue 2>/dev/null))" \
+	'[ "$CODE" = 200 ] && [ "$(jf ".queue | [.done, .failed, .running, .queued] | map(tostring) | join(\" \")")" = "$NDONE 2 0 0" ]'
 check "htatd exits 0 on SIGTERM" life_stop
 check "no process left under \$T" wait_no_procs 2
 
