@@ -141,21 +141,23 @@ $(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a
 # built with clang, AddressSanitizer and UndefinedBehaviorSanitizer (UB
 # aborts, so the fuzzer keeps the input).  The code under test is compiled
 # again with clang, instrumented, into $(BUILD)/fuzz/obj/, and archived so
-# that each target links only the objects it uses; core/mbs.cpp (Simbody)
-# is replaced by tests/fuzz/mbs_stub.c, whose functions abort.  Only built
+# that each target links only the objects it uses (core/mbs.cpp, the
+# Simbody bridge, with clang++ and the same sanitizers).  Only built
 # where clang is installed; `make test` then runs a short pass of each.
 HAVE_CLANG   := $(shell command -v clang >/dev/null 2>&1 && echo yes)
 FUZZ_SECONDS ?= 30
 FUZZ_CC      := clang
+FUZZ_CXX     := clang++
 FUZZ_SAN     := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 FUZZ_CFLAGS  := -std=c17 -g -O1 $(FUZZ_SAN) $(filter-out -Wno-format-truncation,$(WARN)) -MMD -MP \
                 $(PKG_CFLAGS) $(HTD_CFLAGS)
-FUZZ_LIBS    := $(shell pkg-config --libs $(PKGS) $(HTD_PKGS) 2>/dev/null) \
-                -lglpk -lsundials_cvode -lsundials_nvecserial -lm
+FUZZ_CXXFLAGS := -std=c++17 -g -O1 -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all \
+                -fno-omit-frame-pointer $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
+FUZZ_LIBS    := $(PKG_LIBS) $(HTD_LIBS)
 FUZZ_SRC     := $(wildcard tests/fuzz/fuzz_*.c)
 FUZZ_BIN     := $(FUZZ_SRC:tests/fuzz/%.c=$(BUILD)/fuzz/%)
 FUZZ_OBJ     := $(CORE_SRC:%.c=$(BUILD)/fuzz/obj/%.o) $(HTD_SRC:%.c=$(BUILD)/fuzz/obj/%.o) \
-                $(BUILD)/fuzz/obj/gen/schema.o $(BUILD)/fuzz/obj/tests/fuzz/mbs_stub.o
+                $(CORE_CXX:%.cpp=$(BUILD)/fuzz/obj/%.o) $(BUILD)/fuzz/obj/gen/schema.o
 
 $(BUILD)/fuzz/libhtatfuzz.a: $(FUZZ_OBJ)
 	@echo "  AR      $@"
@@ -171,10 +173,16 @@ $(BUILD)/fuzz/obj/%.o: %.c
 	@echo "  FUZZCC  $<"
 	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -c -o $@ $<
 
+$(BUILD)/fuzz/obj/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	@echo "  FUZZCXX $<"
+	$(Q)$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_CXXFLAGS) -c -o $@ $<
+
 $(BUILD)/fuzz/%: tests/fuzz/%.c $(BUILD)/fuzz/libhtatfuzz.a
 	@mkdir -p $(dir $@)
 	@echo "  FUZZ    $<"
-	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -Itests/fuzz -MF $@.d -o $@ $< $(BUILD)/fuzz/libhtatfuzz.a $(FUZZ_LIBS)
+	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -Itests/fuzz -MF $@.d -c -o $@.o $<
+	$(Q)$(FUZZ_CXX) $(FUZZ_SAN) -o $@ $@.o $(BUILD)/fuzz/libhtatfuzz.a $(FUZZ_LIBS)
 
 fuzz: $(if $(HAVE_CLANG),$(FUZZ_BIN))
 	$(Q)FUZZ_SECONDS=$(FUZZ_SECONDS) sh tests/fuzz/run.sh $(BUILD)
