@@ -990,8 +990,8 @@ class ActivityAnimation {
     for (const f of this.frames) {
       for (const [x, y] of f) { minX = Math.min(minX, x); maxX = Math.max(maxX, x); minY = Math.min(minY, y); maxY = Math.max(maxY, y); }
       const [tx, ty] = f[this.iT1];
-      const stub = 0.12;   // show a piece of the trunk
-      minX = Math.min(minX, tx + this.torsoDir[0] * stub); minY = Math.min(minY, ty + this.torsoDir[1] * stub);
+      const trunkLen = 0.12;   // show a piece of the trunk
+      minX = Math.min(minX, tx + this.torsoDir[0] * trunkLen); minY = Math.min(minY, ty + this.torsoDir[1] * trunkLen);
     }
     const h = this.headR * 1.15;  // room for the head circle
     minX -= h; maxX += h; minY -= h * 0.3; maxY += h;
