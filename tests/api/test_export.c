@@ -10,7 +10,7 @@
  * the repository root, the runner's working directory).  The interpreter
  * is $HTAT_PYTHON, else the first of python3 and /usr/bin/python3 that can
  * import openpyxl; when none can, the read-back tests are reported as TAP
- * skips ("ok N - name # SKIP reason", as test_osim.c does: cmocka 1.1's
+ * skips ("ok N - name # SKIP reason", tests/skip.h: cmocka 1.1's
  * skip() prints "not ok", which tests/run.sh counts as failed).
  */
 #include <setjmp.h>
@@ -32,6 +32,7 @@
 
 #include "api_int.h"
 #include "metric.h"
+#include "skip.h"
 
 #define XLSX_READ "tests/api/xlsx_read.py"
 #define NCOLS 60 /* 24 setup columns, 24 metrics, 9 of a mission's, model_version, warnings, submitted_by */
@@ -976,12 +977,6 @@ static void test_xlsx_errors(void **state)
 	json_decref(runs);
 }
 
-/* A passing test whose TAP line carries the SKIP directive and the reason. */
-static void test_skipped(void **state)
-{
-	(void)state;
-}
-
 /* The interpreter that can import openpyxl, or NULL. */
 static const char *find_python(void)
 {
@@ -1018,16 +1013,15 @@ int main(void)
 		cmocka_unit_test(test_xlsx_errors),
 		cmocka_unit_test_prestate(test_xlsx_read_back, NULL),
 	};
+	const size_t nt = sizeof tests / sizeof tests[0];
 	const char *python = find_python();
-	size_t last = sizeof tests / sizeof tests[0] - 1;
 	if (python == NULL) {
-		static char name[256];
-		snprintf(name, sizeof name, "test_xlsx_read_back # SKIP no python3 with openpyxl (or no %s); "
-			 "install python3-openpyxl or set HTAT_PYTHON", XLSX_READ);
-		tests[last].name = name;
-		tests[last].test_func = test_skipped;
+		tap_skip(tests, nt, test_xlsx_read_back,
+			 "no python3 with openpyxl (or no %s); install python3-openpyxl or set HTAT_PYTHON", XLSX_READ);
 	} else {
-		tests[last].initial_state = (void *)python;
+		for (size_t i = 0; i < nt; i++)
+			if (tests[i].test_func == test_xlsx_read_back)
+				tests[i].initial_state = (void *)python;
 	}
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

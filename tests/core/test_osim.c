@@ -28,6 +28,7 @@
 #include <unistd.h>
 
 #include "sim_int.h"
+#include "skip.h"
 
 #define HYOID_DEFAULT "../shared/data/osim/Mortensen2018_HYOID_scaledSubject_rigidTorso.osim"
 #define MINI "tests/core/data/mini.osim"
@@ -369,14 +370,6 @@ static void test_hyoid_as_is(void **state)
 	assert_string_equal(m->name, "hyoid_scaled");
 	assert_null(strstr(m->attribution, "Un-scaled"));
 	sim_model_free(m);
-}
-
-/* The brief's tests 'skip' without the shared data: a passing test whose
- * TAP line carries the SKIP directive and the reason. */
-static void test_skipped(void **state)
-{
-	(void)state;
-	print_message("# %s not found: the shared data is not part of a fresh clone\n", hyoid_path());
 }
 
 /* ------------------------------------------------------------------------ */
@@ -753,7 +746,6 @@ static void test_no_external_entities(void **state)
 
 int main(void)
 {
-	static char skip_name[512], skip_name2[512];
 	struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_hyoid_import),
 		cmocka_unit_test(test_hyoid_as_is),
@@ -765,12 +757,8 @@ int main(void)
 		cmocka_unit_test(test_no_external_entities),
 	};
 	if (access(hyoid_path(), R_OK) != 0) {
-		snprintf(skip_name, sizeof(skip_name), "test_hyoid_import # SKIP %s not found", hyoid_path());
-		snprintf(skip_name2, sizeof(skip_name2), "test_hyoid_as_is # SKIP %s not found", hyoid_path());
-		tests[0].name = skip_name;
-		tests[0].test_func = test_skipped;
-		tests[1].name = skip_name2;
-		tests[1].test_func = test_skipped;
+		tap_skip(tests, sizeof tests / sizeof tests[0], test_hyoid_import, "%s not found", hyoid_path());
+		tap_skip(tests, sizeof tests / sizeof tests[0], test_hyoid_as_is, "%s not found", hyoid_path());
 	}
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

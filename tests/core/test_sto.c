@@ -32,6 +32,7 @@
 #include <unistd.h>
 
 #include "sim_int.h"
+#include "skip.h"
 
 #define KIN "../shared/data/kinematics/"
 #define WALK_TRC KIN "subject01_walk1.trc"
@@ -369,12 +370,6 @@ static void test_real_trc(void **state)
 	sim_table_free(t);
 }
 
-static void test_skipped(void **state)
-{
-	(void)state;
-	print_message("# %s not found: the shared data is not part of a fresh clone\n", KIN);
-}
-
 /* ------------------------------------------------------------------------ */
 /* malformed input                                                          */
 /* ------------------------------------------------------------------------ */
@@ -627,7 +622,6 @@ static void test_mutations(void **state)
 
 int main(void)
 {
-	static char skip1[256], skip2[256];
 	struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_table_basics),   cmocka_unit_test(test_round_trip),
 		cmocka_unit_test(test_write_errors),   cmocka_unit_test(test_crlf_fixture),
@@ -638,14 +632,10 @@ int main(void)
 	};
 	const size_t nt = sizeof tests / sizeof tests[0];
 	if (access(WALK_MOT, R_OK) != 0 || access(RUN_MOT, R_OK) != 0) {
-		snprintf(skip1, sizeof skip1, "test_real_mot # SKIP %s not found", KIN);
-		tests[nt - 2].name = skip1;
-		tests[nt - 2].test_func = test_skipped;
+		tap_skip(tests, nt, test_real_mot, "%s not found", KIN);
 	}
 	if (access(WALK_TRC, R_OK) != 0 || access(RUN_TRC, R_OK) != 0) {
-		snprintf(skip2, sizeof skip2, "test_real_trc # SKIP %s not found", KIN);
-		tests[nt - 1].name = skip2;
-		tests[nt - 1].test_func = test_skipped;
+		tap_skip(tests, nt, test_real_trc, "%s not found", KIN);
 	}
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -33,6 +33,7 @@
 
 #include "ex.h"
 #include "q.h"
+#include "skip.h"
 
 struct fx {
 	char root[256];
@@ -425,12 +426,6 @@ static void test_real_runs(void **state)
 		    "\"hbe\":{\"mass_kg\":0}}]}}");
 }
 
-static void test_real_runs_skipped(void **state)
-{
-	(void)state;
-	print_message("# HTAT_SIM is not set to an executable: the real simulator is not run\n");
-}
-
 int main(void)
 {
 	struct CMUnitTest tests[] = {
@@ -439,10 +434,7 @@ int main(void)
 	    cmocka_unit_test(test_outcome),  cmocka_unit_test(test_real_runs),
 	};
 	const char *sim = getenv("HTAT_SIM");
-	if (sim == NULL || *sim == '\0' || access(sim, X_OK) != 0) {
-		struct CMUnitTest *t = &tests[sizeof tests / sizeof tests[0] - 1];
-		t->name = "test_real_runs # SKIP HTAT_SIM is not set to an executable";
-		t->test_func = test_real_runs_skipped;
-	}
+	if (sim == NULL || *sim == '\0' || access(sim, X_OK) != 0)
+		tap_skip(tests, sizeof tests / sizeof tests[0], test_real_runs, "HTAT_SIM is not set to an executable");
 	return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }

@@ -35,6 +35,7 @@
 
 #include "ex_int.h"
 #include "q.h"
+#include "skip.h"
 
 struct fx {
 	char root[256]; /* the temporary directory of this run of the tests */
@@ -1030,15 +1031,6 @@ static void test_executor_cpu_limit(void **state)
 	ex_free(x);
 }
 
-/* Without HTAT_SIM: a passing test whose TAP line carries the SKIP
- * directive (cmocka 1.1's skip() prints "not ok", which tests/run.sh
- * counts as a failure). */
-static void test_real_sim_skipped(void **state)
-{
-	(void)state;
-	print_message("# HTAT_SIM is not set to an executable: the real simulator is not run\n");
-}
-
 /* The files a done run keeps (ex_outcome_files through
  * ex_outcome_from_dir): timeline.csv as it is, model.osim gzip'd to the
  * very bytes; none when the run wrote none; a timeline over 4 MiB makes
@@ -1138,10 +1130,7 @@ int main(void)
 	    cmocka_unit_test(test_real_sim),
 	};
 	const char *sim = getenv("HTAT_SIM");
-	if (sim == NULL || *sim == '\0' || access(sim, X_OK) != 0) {
-		struct CMUnitTest *t = &tests[sizeof tests / sizeof tests[0] - 1];
-		t->name = "test_real_sim # SKIP HTAT_SIM is not set to an executable";
-		t->test_func = test_real_sim_skipped;
-	}
+	if (sim == NULL || *sim == '\0' || access(sim, X_OK) != 0)
+		tap_skip(tests, sizeof tests / sizeof tests[0], test_real_sim, "HTAT_SIM is not set to an executable");
 	return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }

@@ -40,6 +40,7 @@
 
 #include "ex_int.h"
 #include "q.h"
+#include "skip.h"
 
 struct fx {
 	char root[256];      /* the temporary directory of this run of the tests */
@@ -974,15 +975,6 @@ static void test_real_cluster(void **state)
 	ex_slurm_free(s);
 }
 
-/* Without a cluster: a passing test whose TAP line carries the SKIP
- * directive and the reason. */
-static void test_real_cluster_skipped(void **state)
-{
-	(void)state;
-	print_message("# no Slurm cluster: start one with tests/slurm/cluster.sh start DIR and set "
-	              "HTAT_SLURM_CONF=DIR/slurm.conf (and HTAT_SIM)\n");
-}
-
 int main(void)
 {
 	struct CMUnitTest tests[] = {
@@ -1000,13 +992,12 @@ int main(void)
 	    cmocka_unit_test(test_real_cluster),
 	};
 	const char *conf = getenv("HTAT_SLURM_CONF"), *sim = getenv("HTAT_SIM");
-	struct CMUnitTest *t = &tests[sizeof tests / sizeof tests[0] - 1];
-	if (conf == NULL || *conf == '\0' || access(conf, R_OK) != 0) {
-		t->name = "test_real_cluster # SKIP HTAT_SLURM_CONF does not name a running cluster's slurm.conf";
-		t->test_func = test_real_cluster_skipped;
-	} else if (sim == NULL || *sim == '\0' || access(sim, X_OK) != 0) {
-		t->name = "test_real_cluster # SKIP HTAT_SIM is not set to an executable";
-		t->test_func = test_real_cluster_skipped;
-	}
+	const size_t nt = sizeof tests / sizeof tests[0];
+	if (conf == NULL || *conf == '\0' || access(conf, R_OK) != 0)
+		tap_skip(tests, nt, test_real_cluster,
+			 "HTAT_SLURM_CONF does not name a running cluster's slurm.conf "
+			 "(tests/slurm/cluster.sh start DIR, then HTAT_SLURM_CONF=DIR/slurm.conf)");
+	else if (sim == NULL || *sim == '\0' || access(sim, X_OK) != 0)
+		tap_skip(tests, nt, test_real_cluster, "HTAT_SIM is not set to an executable");
 	return cmocka_run_group_tests(tests, group_setup, group_teardown);
 }

@@ -13,8 +13,8 @@
  * PRAGMA integrity_check and foreign-key cascades, the files a done run
  * keeps (run_files, gzip), and a read-only
  * directory.  That last one needs a user that chmod can stop: as root it
- * is reported as a TAP skip ("ok N - name # SKIP reason"), as
- * test_osim.c does, because cmocka 1.1's skip() prints "not ok".
+ * is reported as a TAP skip ("ok N - name # SKIP reason", tests/skip.h),
+ * because cmocka 1.1's skip() prints "not ok".
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -37,6 +37,7 @@
 
 #include "q.h"
 #include "q_int.h" /* q__rfc3339 */
+#include "skip.h"
 
 #define SETUP "{\"activity\":\"walk\",\"hbe\":{\"mass_kg\":2.0},\"sex\":\"female\"}"
 #define HASH "0123456789abcdef"
@@ -1658,12 +1659,6 @@ static void test_readonly_dir(void **state)
 	sqlite3_close(db);
 }
 
-static void test_skipped(void **state)
-{
-	(void)state;
-	print_message("# running as root: chmod 0500 does not stop root's writes\n");
-}
-
 int main(void)
 {
 	struct CMUnitTest tests[] = {
@@ -1689,12 +1684,8 @@ int main(void)
 	    cmocka_unit_test_setup_teardown(test_run_files, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_readonly_dir, fx_setup, fx_teardown),
 	};
-	if (geteuid() == 0) {
-		struct CMUnitTest *t = &tests[sizeof tests / sizeof *tests - 1];
-		t->name = "test_readonly_dir # SKIP running as root, where chmod does not stop writes";
-		t->test_func = test_skipped;
-		t->setup_func = NULL;
-		t->teardown_func = NULL;
-	}
+	if (geteuid() == 0)
+		tap_skip(tests, sizeof tests / sizeof *tests, test_readonly_dir,
+			 "running as root, where chmod does not stop writes");
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
