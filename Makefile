@@ -2,7 +2,8 @@
 #
 #   make            build build/htat-sim and build/htatd
 #   make run        start htatd on ./var and print the page's URL
-#   make test       install missing Debian packages, build, run every test;
+#   make test       install missing Debian packages, build, run every test,
+#                   TEST_JOBS suites at a time (default: the number of CPUs);
 #                   ends with the line "N passed, N failed"
 #   make bench      run the benchmarks in bench/
 #   make fuzz       build the libFuzzer targets and run each for FUZZ_SECONDS
@@ -10,11 +11,20 @@
 #   make models     regenerate models/ from ../shared/data, and models/frames/
 #                   from models/ (see models/README.md)
 #   make V=1 ...    show the commands
-#   make SANITIZE=address,undefined test   build with sanitizers
+#   make SANITIZE=address,undefined test   build with sanitizers, into
+#                   build-san/ (BUILD= overrides it), never over build/
 #
 # Sources are listed per module; header dependencies come from -MMD -MP.
 
+# A sanitizer build has its own directory, so that `make SANITIZE=... test`
+# after a plain `make` never links objects built without the sanitizers;
+# and each build directory remembers its compiler flags ($(BUILD)/.flags):
+# objects are rebuilt when OPT or SANITIZE change under the same BUILD=.
+ifneq ($(SANITIZE),)
+BUILD   ?= build-san
+else
 BUILD   ?= build
+endif
 PREFIX  ?= /usr/local
 CC      ?= cc
 CXX     ?= c++
@@ -59,6 +69,22 @@ CFLAGS   += -std=c17 $(OPT) $(WARN) -MMD -MP $(PKG_CFLAGS) $(HTD_CFLAGS)
 CXXFLAGS += -std=c++17 $(OPT) $(CXXWARN) -MMD -MP $(SIMBODY_CFLAGS) $(PKG_CFLAGS)
 LDFLAGS  += $(LDSAN)
 
+FLAGS_STAMP := $(BUILD)/.flags
+FLAGS_NOW   := $(CC) $(CXX) $(OPT) $(LDSAN)
+ifeq ($(filter clean pkgs print-build,$(MAKECMDGOALS)),)
+$(shell mkdir -p $(BUILD) && { [ "$$(cat $(FLAGS_STAMP) 2>/dev/null)" = '$(FLAGS_NOW)' ] || \
+	printf '%s\n' '$(FLAGS_NOW)' >$(FLAGS_STAMP); })
+endif
+
+# The libraries, checked before anything is compiled, so that a machine
+# without one is told which Debian package to install rather than that
+# "Simbody.h" does not exist.  pkg-config module or header = package.
+CHECK_PC  := simbody=libsimbody-dev jansson=libjansson-dev libxml-2.0=libxml2-dev \
+             gsl=libgsl-dev nlopt=libnlopt-dev sqlite3=libsqlite3-dev \
+             libmicrohttpd=libmicrohttpd-dev xlsxwriter=libxlsxwriter-dev \
+             gnutls=libgnutls28-dev zlib=zlib1g-dev
+CHECK_HDR := sundials/sundials_config.h=libsundials-dev cvode/cvode.h=libsundials-dev glpk.h=libglpk-dev
+
 ifeq ($(V),1)
 Q :=
 else
@@ -101,6 +127,28 @@ BENCH_BIN  := $(BENCH_SRC:%.c=$(BUILD)/%)
 .PHONY: all test check bench deps clean models install debug run study study-plots
 all: $(BUILD)/htat-sim $(BUILD)/htatd
 
+# `make pkgs`: the check above; every object waits for it (order-only, so
+# it never makes an object out of date).
+.PHONY: pkgs print-build
+print-build:
+	@echo $(BUILD)
+pkgs:
+	$(Q)missing=""; \
+	command -v pkg-config >/dev/null 2>&1 || missing=" pkg-config"; \
+	for m in $(CHECK_PC); do \
+		pkg-config --exists "$${m%%=*}" 2>/dev/null || missing="$$missing $${m#*=}"; \
+	done; \
+	for h in $(CHECK_HDR); do \
+		printf '#include <%s>\n' "$${h%%=*}" | $(CC) -E -x c - >/dev/null 2>&1 || \
+			case "$$missing " in *" $${h#*=} "*) ;; *) missing="$$missing $${h#*=}" ;; esac; \
+	done; \
+	if [ -n "$$missing" ]; then \
+		echo "make: HTAT needs Debian package(s) not installed here:$$missing" >&2; \
+		echo "  install them with: sh scripts/deps.sh build   (make run and make test run it themselves)" >&2; \
+		echo "  or as root: apt-get install$$missing" >&2; \
+		exit 1; \
+	fi
+
 $(BUILD)/libhtatcore.a: $(CORE_OBJ)
 	@echo "  AR      $@"
 	$(Q)ar rcs $@ $^
@@ -131,28 +179,31 @@ $(BUILD)/gen/schema.c: $(SCHEMA_SQL) scripts/embed-schema.sh
 	@echo "  GEN     $@"
 	$(Q)sh scripts/embed-schema.sh $(SCHEMA_SQL) >$@.tmp && mv $@.tmp $@
 
-$(BUILD)/obj/gen/schema.o: $(BUILD)/gen/schema.c
+$(BUILD)/obj/gen/schema.o: $(BUILD)/gen/schema.c $(FLAGS_STAMP) | pkgs
 	@mkdir -p $(dir $@)
 	@echo "  CC      $<"
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
 
-$(BUILD)/obj/%.o: %.c
+$(BUILD)/obj/%.o: %.c $(FLAGS_STAMP) | pkgs
 	@mkdir -p $(dir $@)
 	@echo "  CC      $<"
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
 
-$(BUILD)/obj/%.o: %.cpp
+$(BUILD)/obj/%.o: %.cpp $(FLAGS_STAMP) | pkgs
 	@mkdir -p $(dir $@)
 	@echo "  CXX     $<"
 	$(Q)$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c -o $@ $<
 
-$(BUILD)/tests/%: tests/%.c $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a
+$(BUILD)/tests/%: tests/%.c $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a $(FLAGS_STAMP)
 	@mkdir -p $(dir $@)
+	@pkg-config --exists cmocka 2>/dev/null || { \
+		echo "make: the tests need the Debian package libcmocka-dev (sh scripts/deps.sh test, or make test, installs it)" >&2; \
+		exit 1; }
 	@echo "  TEST    $<"
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) $(CMOCKA_CFLAGS) -Itests -MF $@.d -o $@.o -c $<
 	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a $(HTD_LIBS) $(PKG_LIBS) $(CMOCKA_LIBS)
 
-$(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a
+$(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a $(FLAGS_STAMP)
 	@mkdir -p $(dir $@)
 	@echo "  BENCH   $<"
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -MF $@.d -o $@.o -c $<
@@ -218,7 +269,8 @@ test check: deps
 
 .PHONY: test-run
 test-run: $(BUILD)/htat-sim $(BUILD)/htatd $(TEST_BIN) $(if $(HAVE_CLANG),$(FUZZ_BIN))
-	$(Q)HTAT_SANITIZE=$(SANITIZE) FUZZ_SECONDS=$(FUZZ_SECONDS) sh tests/run.sh $(BUILD)
+	$(Q)HTAT_SANITIZE=$(SANITIZE) FUZZ_SECONDS=$(FUZZ_SECONDS) $(if $(TEST_JOBS),HTAT_TEST_JOBS=$(TEST_JOBS)) \
+		sh tests/run.sh $(BUILD)
 
 # Everything the suites and the benchmarks build, without running them
 # (`make build-all CI=true` is the quick check that CI's -Werror passes).
