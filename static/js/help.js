@@ -127,9 +127,18 @@ function fillResults(o) {
     dl.insertBefore(dt, first);
     dl.insertBefore(dd, first);
   }
+  // The four thresholds of core/metric.h, as htatd serves them, wherever
+  // the page names one (the Results list and the limitations).
   const t = o.thresholds || {};
-  if (t.reserve_fraction_max !== undefined) $('#reserve-threshold').textContent = `${Number((t.reserve_fraction_max * 100).toFixed(3))} %`;
-  if (t.tracking_rms_max_deg !== undefined) $('#tracking-threshold').textContent = `${num(t.tracking_rms_max_deg)}°`;
+  const pct = (v) => `${Number((v * 100).toFixed(3))} %`;
+  const show = (key, name, fmt) => {
+    if (t[key] === undefined) return;
+    document.querySelectorAll(`#${name}, .${name}`).forEach((e) => { e.textContent = fmt(t[key]); });
+  };
+  show('reserve_fraction_max', 'reserve-threshold', pct);
+  show('tracking_rms_max_deg', 'tracking-threshold', (v) => `${num(v)}°`);
+  show('passive_fraction_max', 'passive-threshold', pct);
+  show('effort_mean_max', 'effort-threshold', pct);
 }
 
 // The columns of a mission's timeline (the options' timeline list).

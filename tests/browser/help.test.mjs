@@ -82,6 +82,15 @@ test('every HBE preset with its mass and source, every fatigue level with its st
     assert.equal(await text(`#results-list dd[data-metric="${m.name}"]`), m.description);
   }
   assert.equal(await text('#tracking-threshold'), `${options.thresholds.tracking_rms_max_deg}°`);
+  // every threshold htatd serves is shown, in the Results list and the limitations alike
+  const pct = (v) => `${Number((v * 100).toFixed(3))} %`;
+  for (const [key, name] of [['reserve_fraction_max', 'reserve'], ['passive_fraction_max', 'passive'],
+    ['effort_mean_max', 'effort']]) {
+    assert.equal(await text(`#${name}-threshold`), pct(options.thresholds[key]), key);
+    assert.equal(await text(`#limitations-list .${name}-threshold`), pct(options.thresholds[key]), key);
+  }
+  const lim = await text('#limitations-list');
+  assert.doesNotMatch(lim, /0\.29|50th-percentile geometry only/);
 });
 
 test('every column of a mission\'s timeline with its meaning and unit', async () => {
