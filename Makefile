@@ -91,7 +91,7 @@ else
 Q := @
 endif
 
-# The rooms of the tree (README "Layout"): core/ is the simulation library;
+# The rooms of the tree (docs/development.md "Layout"): core/ is the simulation library;
 # CORE_CONTRACT is the part of it without Simbody or SUNDIALS (setups, HBE
 # presets, subjects, the result contract, the activity frames file) that
 # htatd links.  daemon/ holds

@@ -1,5 +1,5 @@
 /*
- * api.h -- HTAT's HTTP/JSON API, version 1 (DESIGN.md §5), on libmicrohttpd.
+ * api.h -- HTAT's HTTP/JSON API, version 1 (docs/design.md §5), on libmicrohttpd.
  *
  * The server runs in htatd's thread: api_fd() is an epoll descriptor for
  * the daemon's poll loop and api_run() does the work that is ready, so every

@@ -1,5 +1,5 @@
 /*
- * api_activities.c -- users' own activities (README "Your own
+ * api_activities.c -- users' own activities (docs/user-guide.md "Your own
  * activities"): POST /api/v1/activities?name=NAME with an OpenSim
  * .sto/.mot as a text/plain body, GET /api/v1/activities (the built-in and
  * the uploaded ones) and GET /api/v1/activities/{name}.

@@ -245,7 +245,7 @@ static json_t *version_schema(const char *what)
 }
 
 /* "mission": {"segments": [{activity, activity_version?, duration_s, hbe?}]}
- * (README "Missions"); hbe is the setup's HBE schema. */
+ * (docs/user-guide.md "Missions"); hbe is the setup's HBE schema. */
 static json_t *mission_schema(json_t *act_enum, const json_t *hbe)
 {
 	json_t *seg = json_pack(
@@ -258,10 +258,10 @@ static json_t *mission_schema(json_t *act_enum, const json_t *hbe)
 	return json_pack("{s:s, s:{s:{s:s, s:o, s:i, s:i}}, s:[s], s:b, s:s}", "type", "object", "properties",
 	                 "segments", "type", "array", "items", seg, "minItems", 1, "maxItems", SIM_SETUP_MAX_SEGMENTS,
 	                 "required", "segments", "additionalProperties", 0, "description",
-	                 "a mission: its segments in order, the fatigue carried through (README \"Missions\")");
+	                 "a mission: its segments in order, the fatigue carried through (docs/user-guide.md \"Missions\")");
 }
 
-/* The setup (DESIGN.md §5) from the options' field table: top-level fields
+/* The setup (docs/design.md §5) from the options' field table: top-level fields
  * by name, the hbe.* and cmc.* fields inside "hbe" and "cmc", then what
  * the table does not list: a custom activity's version and a mission.  The
  * activity is required unless there is a mission (its first segment's). */
@@ -624,7 +624,7 @@ json_t *api_openapi_doc(const json_t *options)
 	return json_pack(
 	    "{s:s, s:{s:s, s:s, s:s}, s:s, s:o, s:{s:o, s:{s:{s:s, s:s}}}, s:[{s:[]}, {}]}", "openapi", "3.1.0", "info", "title",
 	    "HTAT API", "version", "1", "description",
-	    "The HTTP API of htatd (README \"HTTP API\"). Every error is application/problem+json. Bodies are at "
+	    "The HTTP API of htatd (docs/api.md). Every error is application/problem+json. Bodies are at "
 	    "most 1 MiB; unknown keys and query parameters are refused.",
 	    "jsonSchemaDialect", "https://spec.openapis.org/oas/3.1/dialect/base", "paths", paths, "components",
 	    "schemas", schemas(options), "securitySchemes", "bearer", "type", "http", "scheme", "bearer", "security", "bearer");

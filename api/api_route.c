@@ -23,7 +23,7 @@ struct api_route {
 #define S API_ROLE_SUBMIT
 #define A API_ROLE_ADMIN
 
-/* Every route of version 1 (DESIGN.md §5); anything else under /api/ is
+/* Every route of version 1 (docs/design.md §5); anything else under /api/ is
  * 404, anything else at all is a static file. */
 static const struct api_route routes[] = {
 	{"GET", "/healthz", api_healthz_get, R},

@@ -826,7 +826,7 @@ static int derive_prone(const struct sim_model *m, struct sim_table **out, char 
 	return static_table(m, "prone", torso_rz, q, &h, out, err);
 }
 
-/* The former built-in prone posture (DESIGN.md 3.2's wording): torso
+/* The flat prone posture (docs/design.md §3.2, prone-flat): torso
  * horizontal, face down, the neck at 90 % of each extension maximum; kept
  * as the named variant prone-flat for comparison. */
 static int derive_prone_flat(const struct sim_model *m, struct sim_table **out, char *err)

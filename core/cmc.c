@@ -2,7 +2,7 @@
  * cmc.c -- computed muscle control of the neck with three-compartment
  * fatigue, the joint reactions of every frame, and the run's summary.
  *
- * The loop (DESIGN.md §3.4, algorithms.md §1): in every window [t_i, t_f]
+ * The loop (docs/design.md §3.4, algorithms.md §1): in every window [t_i, t_f]
  * of 10 ms
  *   1. desired accelerations of the master coordinates
  *        qdd* = qdd_exp(t_m) + kv (qd_exp(t_i) - qd) + kp (q_exp(t_i) - q),

@@ -1,6 +1,6 @@
 /*
  * effort.c -- how close to its limit a run drives the neck: the effort
- * metrics of the summary (issue 13, README "Method"), from a CMC result and
+ * metrics of the summary (docs/method.md), from a CMC result and
  * the strength computation, without touching cmc.c.
  *
  *   - Net T1-C7 moment demanded: at each frame, the moment about the T1-C7
@@ -22,7 +22,7 @@
  *     (strength.c) on the run's model (Fmax already scaled to the subject
  *     and percentile) with the groups' available fractions M_A at the run's
  *     start.  It is computed once: over a run of about a second M_A changes
- *     by less than 1e-3 (DESIGN.md's fatigue rates), so the strength by less
+ *     by less than 1e-3 (docs/design.md §3.3's fatigue rates), so the strength by less
  *     than 0.1 %.
  *   - Extension effort = max(moment, 0) / extension strength, flexion
  *     effort = max(-moment, 0) / flexion strength, each as the peak and the

@@ -4,7 +4,7 @@
  * to read it from struct sim_summary) and the trust thresholds with their
  * warnings.  The result files (htat-sim run's summary.json), the queue's
  * import, the exports, GET /api/v1/options and, through it, the page take
- * every metric from here (DESIGN.md §1); a new metric is one row of
+ * every metric from here (docs/design.md §1); a new metric is one row of
  * core/metric.c and, when it is new in struct sim_summary, its filling.
  *
  * No Simbody, SUNDIALS or I/O: htatd links this (CORE_CONTRACT).

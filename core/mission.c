@@ -1,6 +1,6 @@
 /*
  * mission.c -- missions: hours of activity with the fatigue of every muscle
- * carried through, by a multi-rate scheme (DESIGN.md §3.2).
+ * carried through, by a multi-rate scheme (docs/design.md §3.2).
  *
  * The fatigue states change on a scale of minutes (1/F = 150-280 s, 1/R =
  * 1150-2900 s), a cycle of activity lasts about a second, so simulating

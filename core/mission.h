@@ -1,7 +1,7 @@
 /*
  * mission.h -- missions: a sequence of activities over hours, with the
  * three-compartment fatigue state of every muscle carried from cycle to
- * cycle and from segment to segment (DESIGN.md §3.2), advanced by a
+ * cycle and from segment to segment (docs/design.md §3.2), advanced by a
  * multi-rate scheme (core/mission.c).
  *
  * Needs CMC (Simbody, SUNDIALS): not part of core's contract.
@@ -19,7 +19,7 @@ extern "C" {
 #define SIM_MISSION_MAX_S 86400.0 /* 24 h in all */
 
 /* Fatigue thresholds of the timeline: the weaker direction's strength as a
- * fraction of fresh (DESIGN.md §3.3's levels mild, moderate, severe). */
+ * fraction of fresh (docs/design.md §3.3's levels mild, moderate, severe). */
 #define SIM_MISSION_NLEVELS 3
 extern const double sim_mission_level_fraction[SIM_MISSION_NLEVELS]; /* 0.83, 0.67, 0.50 */
 

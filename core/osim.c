@@ -1191,7 +1191,7 @@ static int neutral_lengths(const struct sim_model *m, double *L)
 	return 0;
 }
 
-/* Flexor or extensor (DESIGN.md §3.3): by the sign of the moment arm about
+/* Flexor or extensor (docs/design.md §3.3): by the sign of the moment arm about
  * T1-C7 flexion at the neutral posture for a muscle that crosses T1-C7.  A
  * muscle that does not cross it (hyoids, sub-occipitals, longus capitis...)
  * is classed by its moment arm about flexion of the whole neck: every

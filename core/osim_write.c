@@ -3,7 +3,7 @@
  * strength-scaled Fmax, the HBE) back to OpenSim: an OpenSim 4 .osim that
  * OpenSim opens and that sim_osim_import (osim.c) reads back into the same
  * model.  models/README.md "Export to OpenSim" documents the mapping:
- *   - the root joint: a 6-dof CustomJoint "ground_torso" whose coordinates
+ *   - the root joint: a 6-dof CustomJoint "spine" whose coordinates
  *     torso_rz, torso_rx, torso_ry (body-fixed z-x-y), torso_tx/ty/tz are the
  *     activity's torso columns; its child frame is T1 on the torso;
  *   - a gimbal joint: a CustomJoint; the first rotation that uses a master

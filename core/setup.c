@@ -2,7 +2,7 @@
  * setup.c -- the setup of one run: parsing with field-named errors, and its
  * canonical JSON.
  *
- * A setup is what a user asks for (DESIGN.md §5): sex, activity, HBE (a
+ * A setup is what a user asks for (docs/design.md §5): sex, activity, HBE (a
  * preset or mass properties), strength percentile, fatigue level, label.
  * Parsing is strict: unknown keys, wrong types and values out of range are
  * errors that name the field, so nothing ambiguous is ever queued.  The

@@ -585,7 +585,7 @@ int sim_activity_check(const char *text, size_t len, const struct sim_coord_rang
 		       struct sim_activity_info *info, char *err);
 
 /* ------------------------------------------------------------------------ */
-/* fatigue.c -- the three-compartment muscle fatigue model (DESIGN.md §3.3)  */
+/* fatigue.c -- the three-compartment muscle fatigue model (docs/design.md §3.3)  */
 /* ------------------------------------------------------------------------ */
 
 struct sim_fatigue_params {
@@ -638,7 +638,7 @@ int sim_qp_iterations(const struct sim_qp *q);
 
 
 /* ------------------------------------------------------------------------ */
-/* setup.c -- the setup of one run (DESIGN.md §5), parsed and canonical      */
+/* setup.c -- the setup of one run (docs/design.md §5), parsed and canonical      */
 /* ------------------------------------------------------------------------ */
 
 #define SIM_LABEL_LEN 128
@@ -671,7 +671,7 @@ struct sim_setup {
 	struct sim_setup_segment segments[SIM_SETUP_MAX_SEGMENTS];
 };
 
-/* The default control floor of CMC (DESIGN.md §3.4), and its range. */
+/* The default control floor of CMC (docs/design.md §3.4), and its range. */
 #define SIM_MIN_CONTROL_DEFAULT 0.02
 #define SIM_MIN_CONTROL_MAX 0.1
 

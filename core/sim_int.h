@@ -164,7 +164,7 @@ int sim_butter4_design(double fc_hz, double fs_hz, double sos[10], char *err);
 int sim_filtfilt(const double sos[10], int pad, const double *x, int n, double *y, char *err);
 
 /* ------------------------------------------------------------------------ */
-/* fatigue.c -- the three-compartment muscle fatigue model (DESIGN.md §3.3) */
+/* fatigue.c -- the three-compartment muscle fatigue model (docs/design.md §3.3) */
 /* ------------------------------------------------------------------------ */
 
 /* Derivatives of M_A and M_F (M_R = 1 - M_A - M_F) for target activation

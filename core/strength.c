@@ -2,7 +2,7 @@
  * strength.c -- maximal isometric neck strength about T1-C7, its scaling to
  * population targets, and the fatigue-level table.
  *
- * Strength is a linear program (DESIGN.md §3.5, the HTAT paper's "300 N
+ * Strength is a linear program (docs/design.md §3.5, the HTAT paper's "300 N
  * method" in its exact form): at the neutral posture a horizontal force P
  * acts at the head's centre of mass -- posteriorly for flexion (a push on
  * the forehead), anteriorly for extension (a push on the occiput) -- and

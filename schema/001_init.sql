@@ -1,4 +1,4 @@
--- 001_init.sql -- the first schema of htatd's simulation queue (DESIGN.md §4).
+-- 001_init.sql -- the first schema of htatd's simulation queue (docs/design.md §4).
 --
 -- Migration 1 of schema/: htatd (daemon/q_sql.c) runs it inside BEGIN
 -- IMMEDIATE ... COMMIT and then sets PRAGMA user_version = 1.  Every table

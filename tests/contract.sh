@@ -1,5 +1,5 @@
 #!/bin/sh
-# contract.sh -- the result contract has one definition (DESIGN.md §1): the
+# contract.sh -- the result contract has one definition (docs/design.md §1): the
 # summary metrics are spelled in core/metric.c's table and nowhere else in
 # the product (core/ daemon/ api/ schema/ static/), except that a schema
 # migration may name the ones it keeps as columns.  Checks, per metric

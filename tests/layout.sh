@@ -1,5 +1,5 @@
 #!/bin/sh
-# layout.sh -- the include rules of the tree's rooms (README "Layout"),
+# layout.sh -- the include rules of the tree's rooms (docs/development.md "Layout"),
 # checked on the sources: which room may include which project header.
 # TAP output, one test per rule; a failing rule prints "FILE: includes X"
 # for every file that breaks it.  Only "..." includes of the project's own

@@ -1,7 +1,7 @@
 /*
  * cmd_run.c -- `htat-sim run`: one simulation from a setup to result files.
  *
- * Reads a setup (DESIGN.md §5) from a file, stdin or flags, validates it
+ * Reads a setup (docs/design.md §5) from a file, stdin or flags, validates it
  * (an invalid setup exits 2 with one line of JSON on stderr naming the
  * field, and nothing is written), builds the subject's model (geometry,
  * mass, strength for the percentile, initial fatigue for the level), loads

@@ -410,7 +410,7 @@ static json_t *model_json(const struct subject_ctx *s, enum sim_sex sex, struct 
 							m->bodies[i].mass));
 	json_object_set_new(root, "bodies", bodies);
 	double mass, com[3], zero[3] = {0, 0, 0}, hg[3], eg[3];
-	const double usaarl_threshold_Ncm = 134.0; /* the USAARL performance threshold (README, Sources) */
+	const double usaarl_threshold_Ncm = 134.0; /* the USAARL performance threshold (docs/method.md, Sources) */
 	sim_mbs_mass_properties(b, &mass, com);
 	json_object_set_new(root, "total_mass_kg", json_real(mass));
 	json_object_set_new(root, "center_of_mass_m", vec3(com));

@@ -4,7 +4,7 @@
  * directory and its lock, models, database and its recovery, the
  * executor, signals, the HTTP server), the one-shot --backup and
  * --restore (htd_backup.c), and
- * the clean stop after the event loop (htd_loop.c) has ended (DESIGN.md
+ * the clean stop after the event loop (htd_loop.c) has ended (docs/design.md
  * §2).  The daemon's one state object, struct htd_state, lives here and
  * is passed to everything explicitly.  Nothing here claims or runs
  * simulations, or knows which executor runs them (ex.h).

@@ -1,6 +1,6 @@
 /*
  * htd.h -- htatd's glue: configuration, the models, the daemon's one
- * state object and its event loop and scheduler (DESIGN.md §2).
+ * state object and its event loop and scheduler (docs/design.md §2).
  *
  * The global mutable state of htatd is one struct htd_state, owned by
  * htatd.c's main and passed to everything here explicitly; nothing below

@@ -1,5 +1,5 @@
 /*
- * htd_activity.c -- users' own activities in htatd (README "Your own
+ * htd_activity.c -- users' own activities in htatd (docs/user-guide.md "Your own
  * activities"): the check of an upload against the model's ranges of
  * motion, setups that name "custom:NAME" (the stored version put into the
  * setup), the file written into a run's directory before the run starts,

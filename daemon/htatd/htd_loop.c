@@ -1,5 +1,5 @@
 /*
- * htd_loop.c -- htatd's event loop and scheduler (DESIGN.md §2): queued
+ * htd_loop.c -- htatd's event loop and scheduler (docs/design.md §2): queued
  * runs are claimed and handed to the executor (ex.h), each live run is
  * followed through the executor's events (progress, its end with an
  * outcome) and its end recorded in one transaction; cancels, the wall-time

@@ -1,4 +1,4 @@
-// activities.js -- the Simulation page's "Upload motion" control (README
+// activities.js -- the Simulation page's "Upload motion" control (docs/user-guide.md
 // "Your own activities"): a user's own OpenSim .sto/.mot is POSTed to
 // /api/v1/activities?name=NAME as text/plain; the API's refusal (naming
 // the file's line and column) is shown under the control, an accepted file

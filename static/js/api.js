@@ -12,7 +12,7 @@ export class ApiError extends Error {
   }
 }
 
-// A team's htatd asks for a bearer token (README "htatd for a team"): the
+// A team's htatd asks for a bearer token (docs/operations.md "htatd for a team"): the
 // page keeps the one the user gives in this tab's sessionStorage (never in
 // a URL or a cookie) and sends it with every request; a 401 asks for it.
 const TOKEN_KEY = 'htat-token';

@@ -14,7 +14,7 @@ import { uploadedActivities, onUploadedActivities } from './activities.js';
 import { $, el } from './dom.js';
 
 // The presets: [activity, minutes, hbe override?].  "8 h day" is a working
-// day of a dismounted soldier (README "The web page"): a march out, a
+// day of a dismounted soldier (docs/user-guide.md "The web page"): a march out, a
 // rest with the helmet off, patrols, overwatch lying prone, a meal break,
 // a short rush, observation and the march back.
 const PRESETS = {

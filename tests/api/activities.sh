@@ -1,5 +1,5 @@
 #!/bin/sh
-# activities.sh -- users' own activities through a real htatd (README "Your
+# activities.sh -- users' own activities through a real htatd (docs/user-guide.md "Your
 # own activities"): POST /api/v1/activities?name=NAME with an OpenSim .sto
 # as text/plain is 201 with id "custom:NAME", its version (the body's
 # content hash) and columns; the same body again is 200, another body under

@@ -102,7 +102,7 @@ check "STO: header holds inDegrees=no" grep -qx 'inDegrees=no' "$T_DIR/sto.head"
 NROWS=$(sed -n 's/^nRows=//p' "$T_DIR/sto.head")
 NCOLS=$(sed -n 's/^nColumns=//p' "$T_DIR/sto.head")
 eq "STO: nRows = frames" "$NROWS" "$FRAMES"
-# the columns: the run's states as OpenSim names them (README "Loading an HTAT run in OpenSim")
+# the columns: the run's states as OpenSim names them (docs/user-guide.md "Loading an HTAT run in OpenSim")
 STOCOLS=$(sed -n "$((EH + 1))p" "$S" | tr '\t' '\n')
 NACT=$(head -n 1 "$T_DIR/series.csv" | tr ',' '\n' | grep -c '_activation$')
 eq "STO: one /forceset/<muscle>/activation column per muscle of the series" \

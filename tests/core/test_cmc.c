@@ -255,9 +255,9 @@ static void test_impulse_rises(void **state)
 			prev = sum.t1c7_impulse_Ns;
 		}
 		/* Fatigue raises the target activation the muscles need
-		 * (DESIGN.md §3.4): the mean a_t = a / M_A of the muscles above the
+		 * (docs/design.md §3.4): the mean a_t = a / M_A of the muscles above the
 		 * control floor rises with the level. (The T1-C7 impulse does not:
-		 * the floor's co-contraction force scales with M_A; see README.) */
+		 * the floor's co-contraction force scales with M_A; see docs/method.md.) */
 		double prev_at = 0;
 		for (int l = 0; l < SIM_NFATIGUE; l++) {
 			struct sim_setup s = base_setup((enum sim_sex)sx, "walk");

@@ -182,7 +182,7 @@ static double cycle_at_max(const struct sim_cmc_out *o, int k)
  * floor (a_t 0.03-0.2: levator scapulae, semispinalis and splenius
  * cervicis, the suprahyoids, longus capitis); with HTAT Table 1's F / R
  * they fatigue toward F a / R (0.3-0.4) and the strength falls: printed,
- * not asserted (README "Rest is rest"). */
+ * not asserted (docs/method.md "Rest is rest"). */
 static void test_stand_rests_after_walk(void **state)
 {
 	(void)state;
@@ -360,7 +360,7 @@ static void test_two_hour_walk_then_rest(void **state)
 	 * low a_t and are above the stand's equilibrium F a / R_e.  The
 	 * flexion strength falls in the stand (printed): the suprahyoids and
 	 * longus capitis hold the neutral head there above CMC's floor and
-	 * fatigue at R (test_stand_rests_after_walk, README "Rest is rest") */
+	 * fatigue at R (test_stand_rests_after_walk, docs/method.md "Rest is rest") */
 	assert_true(ff > fe);
 	for (int i = last_walk + 2; i < r->nrows; i++) {
 		double f = fmin(r->rows[i].extension_strength_fraction, r->rows[i].flexion_strength_fraction);
