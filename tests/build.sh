@@ -5,7 +5,8 @@
 #   2. on this machine `make pkgs` passes;
 #   3. SANITIZE=... builds into build-san/ unless BUILD= says otherwise,
 #      and BUILD= still wins (.ci/run passes BUILD=build-san);
-#   4. tests/run.sh runs suites in parallel and keeps the summary line.
+#   4. tests/run.sh runs suites in parallel and keeps the summary line;
+#   5. a skip "TOOL is not installed" fails where TOOL is on the PATH.
 # Usage: tests/build.sh (from anywhere)
 set -u
 cd "$(dirname "$0")/.." || exit 1
@@ -56,6 +57,19 @@ ok=1
 [ "$rc" -ne 0 ] && [ "$last" = "4 passed, 1 failed, 1 skipped" ] && [ "$el" -lt 5 ] &&
 	printf '%s\n' "$out" | grep -A2 '^FAIL tests/api/b.sh' | grep -q '^    not ok 2 - d' && ok=0
 t "tests/run.sh: 3 suites at once (${el}s), each one's lines together, the summary line" $ok "$out"
+
+# a skip for want of a tool that is installed (sh is) fails its suite; one
+# for a tool that is not stays a skip
+rm -f "$tmp/tests/a.sh" "$tmp/tests/api/b.sh" "$tmp/b/tests/.times"
+printf 'echo "ok 1 - e # SKIP sh is not installed"\n' >"$tmp/tests/c.sh"
+printf 'echo "ok 1 - g # SKIP no-such-tool-htat is not installed"\n' >"$tmp/tests/d.sh"
+out=$(cd "$tmp" && HTAT_TEST_JOBS=2 sh tests/run.sh b)
+rc=$?
+last=$(printf '%s\n' "$out" | tail -n 1)
+ok=1
+[ "$rc" -ne 0 ] && [ "$last" = "2 passed, 1 failed, 2 skipped" ] &&
+	printf '%s\n' "$out" | grep -A3 '^FAIL tests/c.sh' | grep -q 'skipped for want of sh, which is installed' && ok=0
+t "tests/run.sh: a skip for a missing tool fails where the tool is installed" $ok "$out"
 
 echo "1..$n"
 exit $failed

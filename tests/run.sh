@@ -9,7 +9,8 @@
 # Each suite already has its own port and state directory, so they do not
 # meet.  A suite's lines are printed together when it ends: its output is
 # shown only when something in it failed, and its skips and known failures
-# (TODO) always.  Suites that took longest last time ($BUILD/tests/.times)
+# (TODO) always; a skip saying "TOOL is not installed" where TOOL is on the
+# PATH is a failure.  Suites that took longest last time ($BUILD/tests/.times)
 # start first.  The last line is "N passed, N failed[, N skipped]"; the
 # exit status is 0 only when nothing failed.
 # Usage: tests/run.sh BUILD_DIR
@@ -40,6 +41,15 @@ if [ "${1:-}" = --one ]; then
 	f=$(grep '^not ok ' "$log" | grep -vc '# TODO')
 	if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then
 		f=1 # crashed, timed out or failed outside a test case
+	fi
+	# A skip for a missing tool ("# SKIP TOOL is not installed", "TOOL not
+	# installed", "TOOL and ... are not installed") where the tool is on the
+	# PATH is a failure: the test should have run.
+	present=$(sed -n 's/^ok .*# SKIP \([A-Za-z0-9_.+-]*\)\( and [^ ]*\)* \(is \|are \)\{0,1\}not installed.*/\1/p' "$log" |
+		sort -u | while read -r tool; do command -v "$tool" >/dev/null 2>&1 && echo "$tool"; done)
+	if [ -n "$present" ]; then
+		f=$((f + 1))
+		echo "not ok - skipped for want of $(echo $present), which is installed here" >>"$log"
 	fi
 	el=$(($(date +%s) - start))
 	{
