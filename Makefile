@@ -203,6 +203,10 @@ $(BUILD)/tests/%: tests/%.c $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a $(FLAGS_S
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) $(CMOCKA_CFLAGS) -Itests -MF $@.d -o $@.o -c $<
 	$(Q)$(CXX) $(LDFLAGS) -o $@ $@.o $(BUILD)/libhtatd.a $(BUILD)/libhtatcore.a $(HTD_LIBS) $(PKG_LIBS) $(CMOCKA_LIBS)
 
+# The allocation-failure test fails core's N-th allocation: core's calls of
+# these functions go to the test's wrappers (tests/core/test_oom.c).
+$(BUILD)/tests/core/test_oom: LDFLAGS += -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=strdup,--wrap=free
+
 $(BUILD)/bench/%: bench/%.c $(BUILD)/libhtatcore.a $(FLAGS_STAMP)
 	@mkdir -p $(dir $@)
 	@echo "  BENCH   $<"

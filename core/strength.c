@@ -57,8 +57,11 @@ struct sim_strength_ctx *sim_strength_new(const struct sim_model *m, char *err)
 	struct sim_curves *cv = sim_curves_new(&m->curves, err);
 	struct sim_strength_ctx *c = calloc(1, sizeof *c);
 	double *len = NULL;
-	if (cv == NULL || c == NULL)
+	if (cv == NULL || c == NULL) {
+		if (cv != NULL)
+			sim_error(err, SIM_ENOMEM, "strength: out of memory");
 		goto fail;
+	}
 	c->nm = m->nmuscles;
 	c->nr = 3 * sim_mbs_njoints(b);
 	c->R = calloc((size_t)(c->nr * c->nm), sizeof *c->R);
