@@ -80,6 +80,13 @@ function fillSubjects(o) {
     body.append(row([s.id, s.subject || '', { text: num(s.stature_m), cls: 'num' },
       { text: num(s.body_mass_kg), cls: 'num' }], { sex: s.id }));
   }
+  // the subjects' figures in the prose: "1628.5 and 1755 mm", "67.8 and 85.5 kg"
+  const fig = (v, k) => Number((v * k).toFixed(1));
+  const both = (key, k, unit) => `${o.sexes.map((s) => fig(s[key], k)).join(' and ')} ${unit}`;
+  for (const el of document.querySelectorAll('.sex-statures')) el.textContent = both('stature_m', 1000, 'mm');
+  for (const el of document.querySelectorAll('.sex-masses')) el.textContent = both('body_mass_kg', 1, 'kg');
+  const male = o.sexes.find((s) => s.id === 'male');
+  for (const el of document.querySelectorAll('.male-mass')) el.textContent = male ? `${fig(male.body_mass_kg, 1)} kg` : '';
   const dl = $('#activities-list');
   dl.replaceChildren();
   for (const a of o.activities) {

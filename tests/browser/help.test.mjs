@@ -73,6 +73,15 @@ test('every HBE preset with its mass and source, every fatigue level with its st
     assert.equal(await text(`#fatigue-table tr[data-level="${f.id}"] td[data-cell="fraction"]`), String(f.strength_fraction));
   }
   for (const s of options.sexes) assert.ok((await text(`#sexes-table tr[data-sex="${s.id}"]`)).includes(String(s.stature_m)));
+  // the prose's subject figures are the options' (method and limitations)
+  const fig = (v, k) => Number((v * k).toFixed(1));
+  const statures = `${options.sexes.map((s) => fig(s.stature_m, 1000)).join(' and ')} mm`;
+  const masses = `${options.sexes.map((s) => fig(s.body_mass_kg, 1)).join(' and ')} kg`;
+  for (const t of await page.$$eval('.sex-statures', (els) => els.map((e) => e.textContent))) assert.equal(t, statures);
+  for (const t of await page.$$eval('.sex-masses', (els) => els.map((e) => e.textContent))) assert.equal(t, masses);
+  assert.equal(await page.$$eval('.sex-statures, .sex-masses', (els) => els.length), 4);
+  const male = options.sexes.find((s) => s.id === 'male');
+  assert.equal(await text('.male-mass'), `${fig(male.body_mass_kg, 1)} kg`);
   for (const a of options.activities) assert.ok((await text('#activities-list')).includes(a.id));
   // the results list: every metric of the options, with its label, unit and description
   const names = await page.$$eval('#results-list dt[data-metric]', (dts) => dts.map((d) => d.dataset.metric));
