@@ -18,6 +18,9 @@
 #   - every --flag written after "htat-sim COMMAND" or "htatd" is accepted
 #     by the built program ($BUILD, default build; skipped when not built);
 #   - every 'docs/X.md "Section"' cited in the tree is text of docs/X.md;
+#   - every hbe.X, cmc.X and mission.segments[i].X named is a field that
+#     a private htatd serves in GET /api/v1/options (or its OpenAPI
+#     document's mission segment);
 #   - the README's htat-sim examples run (in a scratch directory);
 #   - every "docs/design.md §N" cited in the tree is a section of
 #     docs/design.md, and no file but CHANGELOG.md cites the DESIGN.md that
@@ -185,6 +188,44 @@ else
 	done <"$tmp/flags")
 	if [ "$nflags" -lt 20 ]; then bad="only $nflags flags found${bad:+; $bad}"; fi
 	check "every flag of htat-sim and htatd in the documents ($nflags) is accepted" "$bad"
+fi
+
+# --- setup fields -------------------------------------------------------------
+# Every hbe.X, cmc.X and mission.segments[i].X the documents name is a
+# field of GET /api/v1/options (or a segment's key in the OpenAPI
+# document's mission schema), asked of a private htatd.
+if [ ! -x "$BUILD/htatd" ]; then
+	ok "every setup field in the documents is the server's # SKIP $BUILD/htatd not built"
+else
+	mkdir -p "$tmp/htatd"
+	"$BUILD/htatd" --state-dir "$tmp/htatd/state" --listen 127.0.0.1:0 --port-file "$tmp/htatd/port" \
+		--models-dir models --static-dir static --workers 1 >"$tmp/htatd/log" 2>&1 &
+	hpid=$!
+	i=0
+	while [ ! -s "$tmp/htatd/port" ] && [ "$i" -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
+	U=http://127.0.0.1:$(cat "$tmp/htatd/port" 2>/dev/null)
+	curl -sS "$U/api/v1/options" 2>/dev/null | jq -r '.fields | keys[]' >"$tmp/fields" 2>/dev/null
+	curl -sS "$U/api/v1/openapi.json" 2>/dev/null |
+		jq -r '[.. | objects | select(has("properties") and (.properties | has("segments")))][0].properties.segments.items.properties | keys[]' \
+			>"$tmp/segkeys" 2>/dev/null
+	kill "$hpid" 2>/dev/null
+	wait "$hpid" 2>/dev/null
+	if [ "$(wc -l <"$tmp/fields")" -lt 8 ] || [ "$(wc -l <"$tmp/segkeys")" -lt 2 ]; then
+		notok "htatd served its options and OpenAPI document ($(wc -l <"$tmp/fields") fields, $(wc -l <"$tmp/segkeys") segment keys)"
+	else
+		bad=$(grep -onE '\b(hbe|cmc|mission)\.[a-z_]+(\[[a-z0-9]*\])?(\.[a-z_]+)*' $USER_DOCS | while IFS=: read -r f l w; do
+			case $w in *.c | *.h | *.json | *.js | *.sh | *.mjs | *.cpp | *.md) continue ;; esac
+			case $w in
+			mission.segments*.*)
+				k=${w##*.}
+				grep -qxF "$k" "$tmp/segkeys" || echo "$f:$l: $w"
+				;;
+			mission.segments* | mission) ;;
+			*) grep -qxF "$(printf '%s' "$w" | sed 's/\[[0-9]*\]$//')" "$tmp/fields" || echo "$f:$l: $w" ;;
+			esac
+		done)
+		check "every hbe., cmc. and mission segment field in the documents is the server's" "$bad"
+	fi
 fi
 
 # --- README's htat-sim examples run ---------------------------------------
