@@ -16,7 +16,8 @@
 #     docs/operations.md, and every "key = value" line of the documents is
 #     such a key;
 #   - every --flag written after "htat-sim COMMAND" or "htatd" is accepted
-#     by the built program ($BUILD, default build; skipped when not built);
+#     by the built program ($BUILD, default build; skipped when not built),
+#     and every option of htatd --help and every htat-sim command is named;
 #   - every 'docs/X.md "Section"' cited in the tree is text of docs/X.md;
 #   - every hbe.X, cmc.X and mission.segments[i].X named is a field that
 #     a private htatd serves in GET /api/v1/options (or its OpenAPI
@@ -188,6 +189,15 @@ else
 	done <"$tmp/flags")
 	if [ "$nflags" -lt 20 ]; then bad="only $nflags flags found${bad:+; $bad}"; fi
 	check "every flag of htat-sim and htatd in the documents ($nflags) is accepted" "$bad"
+	# and the other way: every option htatd --help lists is in docs/operations.md, every
+	# htat-sim command in the documents
+	bad=$("$BUILD/htatd" --help 2>&1 | grep -oE -- '--[a-z][a-z0-9-]*' | sort -u | while read -r f; do
+		grep -qF -- "$f" docs/operations.md || echo "htatd $f"
+	done
+	while read -r c; do
+		grep -qE "htat-sim $c( |\`|$)" $USER_DOCS || echo "htat-sim $c"
+	done <"$tmp/commands")
+	check "docs/operations.md names every option of htatd --help, the documents every htat-sim command" "$bad"
 fi
 
 # --- setup fields -------------------------------------------------------------
