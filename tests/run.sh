@@ -15,7 +15,11 @@
 # exit status is 0 only when nothing failed.
 # Usage: tests/run.sh BUILD_DIR
 set -u
-BUILD=${1:-build}
+# a suite (--one, below) keeps the BUILD its parent exported
+if [ "${1:-}" != --one ]; then
+	BUILD=${1:-build}
+fi
+BUILD=${BUILD:-build}
 export BUILD
 export TIMEOUT=${HTAT_TEST_TIMEOUT:-600}
 export HTAT_SIM="$BUILD/htat-sim"
