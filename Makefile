@@ -98,7 +98,7 @@ endif
 # the two programs (htat-sim/, htatd/) and htatd's layers (base/, queue/,
 # exec/); api/ sits between htatd/ and the queue.
 CORE_SRC   := core/sim_err.c core/fileio.c core/population.c core/muscle.c core/model.c core/osim.c core/osim_write.c core/hbe.c \
-              core/strength.c core/setup.c core/fatigue.c core/scale.c core/frames.c \
+              core/strength.c core/setup.c core/fatigue.c core/fatigue_day.c core/scale.c core/frames.c \
               core/prepare.c core/sto.c core/activity.c core/activity_check.c core/qp.c core/cmc.c core/metric.c core/effort.c \
               core/mission.c
 CORE_CXX   := core/mbs.cpp

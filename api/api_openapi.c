@@ -354,9 +354,16 @@ static json_t *options_schema(void)
 	    "strength (the strength available), hbe (the HBE's own), trust (how far to trust the result), time (when "
 	    "in a mission), run (what was simulated)",
 	    "required", "name", "unit", "label", "description", "key", "digits", "type", "mission", "group");
-	return json_pack("{s:s, s:{s:{s:s, s:o}}, s:[sssssssss]}", "type", "object", "properties", "metrics", "type",
-	                 "array", "items", metric, "required", "sexes", "activities", "fatigue_levels", "hbe_presets",
-	                 "fields", "metrics", "thresholds", "limits", "timeline");
+	json_t *fmodel = json_pack("{s:s, s:{s:{s:s}, s:{s:s}, s:{s:s}}, s:[sss]}", "type", "object", "properties", "id",
+	                           "type", "string", "label", "type", "string", "default", "type", "boolean", "required",
+	                           "id", "label", "default");
+	return json_pack("{s:s, s:{s:{s:s, s:o}, s:{s:s, s:o, s:s}}, s:[ssssssssss]}", "type", "object", "properties",
+	                 "metrics", "type", "array", "items", metric, "fatigue_models", "type", "array", "items", fmodel,
+	                 "description",
+	                 "the setup's fatigue_model choices, the default first (docs/validation.md, \"Fatigue over "
+	                 "a working day\")",
+	                 "required", "sexes", "activities", "fatigue_levels", "fatigue_models", "hbe_presets", "fields",
+	                 "metrics", "thresholds", "limits", "timeline");
 }
 
 static json_t *states_enum(void)

@@ -23,12 +23,13 @@ static double now(void)
 	return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-static int prepare(enum sim_sex sex, double duration_s, struct sim_setup *s, struct sim_prepared *pp,
-		   struct sim_mission_plan *plan, const char *md)
+static int prepare(enum sim_sex sex, enum sim_fatigue_model fm, double duration_s, struct sim_setup *s,
+		   struct sim_prepared *pp, struct sim_mission_plan *plan, const char *md)
 {
 	char err[SIM_ERR_LEN], path[4096];
-	memset(s, 0, sizeof *s);
+	sim_setup_defaults(s);
 	s->sex = sex;
+	s->fatigue_model = fm;
 	snprintf(s->activity, sizeof s->activity, "walk");
 	s->strength_percentile = 50;
 	struct sim_hbe_preset *p = NULL;
@@ -63,7 +64,7 @@ int main(void)
 	setvbuf(stdout, NULL, _IOLBF, 0); /* each figure as it is measured */
 
 	/* the check: whole cycles of about 10 minutes */
-	if (prepare(SIM_MALE, 600, &s, &pp, &plan, md) != 0)
+	if (prepare(SIM_MALE, SIM_FATIGUE_MODEL_DAY, 600, &s, &pp, &plan, md) != 0)
 		return 1;
 	struct sim_cmc_out *one = NULL;
 	struct sim_cmc_opts co;
@@ -76,6 +77,7 @@ int main(void)
 	sim_cmc_out_free(one);
 	plan.segs[0].duration_s = round(600 / T) * T;
 	sim_mission_opts_default(&o);
+	o.cmc.fatigue[0] = pp.fatigue[0], o.cmc.fatigue[1] = pp.fatigue[1]; /* the default model, 3cc-day */
 	struct sim_mission_result *mr = NULL, *ec = NULL;
 	double t0 = now();
 	if (sim_mission_run(pp.model, plan.segs, 1, pp.mf0, &o, &mr, err) != 0) {
@@ -94,7 +96,7 @@ int main(void)
 		dmf = fmax(dmf, fabs(mr->mf[k] - ec->mf[k]));
 	double a = mr->rows[mr->nrows - 1].t1c7_impulse_per_cycle_Ns, b = ec->rows[ec->nrows - 1].t1c7_impulse_per_cycle_Ns;
 	double di = fabs(a / b - 1);
-	printf("multi-rate check, %.1f s walk (male, ach-pvs14): %ld vs %ld CMC cycles, %.1f vs %.1f s; max |dM_F| "
+	printf("multi-rate check, %.1f s walk (male, ach-pvs14, 3cc-day): %ld vs %ld CMC cycles, %.1f vs %.1f s; max |dM_F| "
 	       "%.5f (limit 0.005); impulse per cycle at the end %.3f vs %.3f N s, %.4f %% (limit 0.5 %%): %s\n",
 	       plan.segs[0].duration_s, mr->cmc_cycles, ec->cmc_cycles, t1 - t0, t2 - t1, dmf, a, b, 100 * di,
 	       dmf <= 0.005 && di <= 0.005 ? "ok" : "FAILED");
@@ -109,11 +111,14 @@ int main(void)
 	 * (default 1) runs each, and the machine's load beside it */
 	const char *rep = getenv("HTAT_BENCH_REPEAT");
 	int nrep = rep && atoi(rep) > 0 ? atoi(rep) : 1;
-	for (int sex = 0; sex < 2; sex++) {
+	for (int run = 0; run < 4; run++) {
+		int sex = run % 2;
+		enum sim_fatigue_model fm = run < 2 ? SIM_FATIGUE_MODEL_DAY : SIM_FATIGUE_MODEL_TABLE1;
 		enum sim_sex sx = sex ? SIM_FEMALE : SIM_MALE;
-		if (prepare(sx, 14400, &s, &pp, &plan, md) != 0)
+		if (prepare(sx, fm, 14400, &s, &pp, &plan, md) != 0)
 			return 1;
 		o.every_cycle = 0;
+		o.cmc.fatigue[0] = pp.fatigue[0], o.cmc.fatigue[1] = pp.fatigue[1];
 		double best = HUGE_VAL;
 		for (int i = 0; i < nrep; i++) {
 			t0 = now();
@@ -133,9 +138,9 @@ int main(void)
 				load[0] = load[1] = load[2] = 0;
 			fclose(la);
 		}
-		printf("four-hour walking mission (%s, ach-pvs14): %.1f s wall (best of %d; goal 60 s; load average %.2f), "
+		printf("four-hour walking mission (%s, ach-pvs14, %s): %.1f s wall (best of %d; goal 60 s; load average %.2f), "
 		       "%ld CMC cycles, %d timeline rows; strength left ext %.3f flex %.3f\n",
-		       sex ? "female" : "male", best, nrep, load[0], mr->cmc_cycles, mr->nrows,
+		       sex ? "female" : "male", sim_fatigue_model_name(fm), best, nrep, load[0], mr->cmc_cycles, mr->nrows,
 		       mr->final_extension_strength_fraction, mr->final_flexion_strength_fraction);
 		sim_mission_result_free(mr);
 		sim_mission_plan_close(&plan);

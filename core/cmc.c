@@ -74,6 +74,8 @@ void sim_cmc_opts_default(struct sim_cmc_opts *o)
 	o->rtol = 1e-4;
 	o->atol = 2e-5;
 	o->scheme = SIM_CMC_SPLIT;
+	sim_fatigue_params_default(SIM_GROUP_FLEXOR, &o->fatigue[SIM_GROUP_FLEXOR]);
+	sim_fatigue_params_default(SIM_GROUP_EXTENSOR, &o->fatigue[SIM_GROUP_EXTENSOR]);
 }
 
 struct cmc {
@@ -619,8 +621,11 @@ static int cmc_init(struct cmc *c, const struct sim_model *m, const struct sim_h
 	    !c->bq || !c->lb || !c->ub || !c->x || !c->mlo || !c->mhi || !c->ms || !c->tr || !c->tmf || !c->bat ||
 	    !c->bma)
 		return sim_error(err, SIM_ENOMEM, "cmc: out of memory");
-	sim_fatigue_params_default(SIM_GROUP_FLEXOR, &c->fat[SIM_GROUP_FLEXOR]);
-	sim_fatigue_params_default(SIM_GROUP_EXTENSOR, &c->fat[SIM_GROUP_EXTENSOR]);
+	c->fat[SIM_GROUP_FLEXOR] = opts->fatigue[SIM_GROUP_FLEXOR];
+	c->fat[SIM_GROUP_EXTENSOR] = opts->fatigue[SIM_GROUP_EXTENSOR];
+	for (int g = 0; g < 2; g++)
+		if (sim_fatigue_params_check(&c->fat[g], c->err) != 0)
+			return sim_error(err, SIM_EINVAL, "cmc: fatigue: %s", c->err);
 	for (int k = 0; k < c->nm; k++) {
 		c->w[k] = 1.0;
 		c->lb[k] = opts->min_control;

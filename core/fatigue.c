@@ -1,5 +1,5 @@
 /*
- * fatigue.c -- the three-compartment muscle fatigue model of DESIGN.md §3.3,
+ * fatigue.c -- the three-compartment muscle fatigue model of docs/design.md §3.3,
  * its calibration protocol, and the fit of its parameters to measured force.
  *
  * Per muscle, M_A (available), M_F (fatigued) and M_R = 1 - M_A - M_F
@@ -12,6 +12,11 @@
  * blend lies above rest_at so that a muscle held at CMC's control floor
  * (0.02 = the default rest_at), or decaying onto it from above, counts as
  * resting.  Only M_A and M_F are states; M_R is always 1 - M_A - M_F.
+ * That is 3cc-table1.  3cc-day (fatigue_day.c) replaces the flux F a by
+ * F M_A u phi(u) (sim_fatigue_drive: u the activation above CMC's floor)
+ * and the blend by a load-dependent R_e; its slow pool M_S is carried by
+ * the protocol bench (fatigue_day.c) and missions (mission.c), and enters
+ * here only as capacity the caller has already taken out.
  *
  * For a constant a_t the system is linear with constant coefficients, so
  * sim_fatigue_step uses its exact solution x(t) = x* + e^{At} (x0 - x*),
@@ -55,7 +60,7 @@
 
 /* ---- parameters ---------------------------------------------------------- */
 
-#define FATIGUE_LD 10.0      /* s^-1, DESIGN.md §3.3 */
+#define FATIGUE_LD 10.0      /* s^-1, docs/design.md §3.3 */
 #define FATIGUE_REST_AT 0.02 /* CMC's control floor */
 #define FATIGUE_MAX_CYCLES 10000000L
 #define FATIGUE_MIN_ROWS 10
@@ -75,10 +80,18 @@ void sim_fatigue_params_default(enum sim_group g, struct sim_fatigue_params *p)
 	}
 	p->LD = FATIGUE_LD;
 	p->rest_at = FATIGUE_REST_AT;
+	p->model = SIM_FATIGUE_MODEL_TABLE1;
+	p->floor = 0;
+	p->u_half = 0;
+	p->p = 0;
+	p->u_f = 0;
+	p->q = 0;
+	p->Fs = 0;
+	p->Rs = 0;
+	p->s = 0;
 }
 
-/* 0, or SIM_EINVAL naming the first parameter out of its domain. */
-static int params_check(const struct sim_fatigue_params *p, char *err)
+int sim_fatigue_params_check(const struct sim_fatigue_params *p, char *err)
 {
 	if (!(isfinite(p->F) && p->F >= 0))
 		return sim_error(err, SIM_EINVAL, "F: expected a rate >= 0 (1/s), got %g", p->F);
@@ -90,7 +103,32 @@ static int params_check(const struct sim_fatigue_params *p, char *err)
 		return sim_error(err, SIM_EINVAL, "LD: expected a rate > 0 (1/s), got %g", p->LD);
 	if (!(isfinite(p->rest_at) && p->rest_at >= 0 && p->rest_at < 0.5))
 		return sim_error(err, SIM_EINVAL, "rest_at: expected an activation in [0, 0.5), got %g", p->rest_at);
+	if (p->model == SIM_FATIGUE_MODEL_TABLE1)
+		return 0;
+	if (p->model != SIM_FATIGUE_MODEL_DAY)
+		return sim_error(err, SIM_EINVAL, "model: unknown fatigue model %d", p->model);
+	if (!(isfinite(p->floor) && p->floor >= 0 && p->floor < 0.5))
+		return sim_error(err, SIM_EINVAL, "floor: expected an activation in [0, 0.5), got %g", p->floor);
+	if (!(isfinite(p->u_half) && p->u_half > 0 && p->u_half < 1))
+		return sim_error(err, SIM_EINVAL, "u_half: expected an activation in (0, 1), got %g", p->u_half);
+	if (!(isfinite(p->p) && p->p >= 1 && p->p <= 20))
+		return sim_error(err, SIM_EINVAL, "p: expected an exponent in [1, 20], got %g", p->p);
+	if (!(isfinite(p->u_f) && p->u_f > 0 && p->u_f < 1))
+		return sim_error(err, SIM_EINVAL, "u_f: expected an activation in (0, 1), got %g", p->u_f);
+	if (!(isfinite(p->q) && p->q >= 0.5 && p->q <= 20))
+		return sim_error(err, SIM_EINVAL, "q: expected an exponent in [0.5, 20], got %g", p->q);
+	if (!(isfinite(p->Fs) && p->Fs >= 0))
+		return sim_error(err, SIM_EINVAL, "Fs: expected a rate >= 0 (1/s), got %g", p->Fs);
+	if (!(isfinite(p->Rs) && p->Rs > 0))
+		return sim_error(err, SIM_EINVAL, "Rs: expected a rate > 0 (1/s), got %g", p->Rs);
+	if (!(isfinite(p->s) && p->s >= 1 && p->s <= 6))
+		return sim_error(err, SIM_EINVAL, "s: expected an exponent in [1, 6], got %g", p->s);
 	return 0;
+}
+
+static int params_check(const struct sim_fatigue_params *p, char *err)
+{
+	return sim_fatigue_params_check(p, err);
 }
 
 static double clamp01(double x)
@@ -110,18 +148,69 @@ static double rest_weight(const struct sim_fatigue_params *p, double at)
 	return 1 - u * u * u * (10 - u * (15 - 6 * u));
 }
 
-static double recovery_eff(const struct sim_fatigue_params *p, double at)
+/* 3cc-day: u, the part of a_t above the control floor rescaled so that
+ * a_t = 1 is u = 1. */
+static double day_u(const struct sim_fatigue_params *p, double at)
 {
-	return p->R * (1 + (p->r - 1) * rest_weight(p, at));
+	return at <= p->floor ? 0 : (at - p->floor) / (1 - p->floor);
 }
 
-/* dM_A/dt and dM_F/dt of DESIGN.md §3.3 at (ma, mf) for target activation
- * a_t (clamped to [0, 1]); M_R = 1 - ma - mf.  No checks, cannot fail. */
+/* 3cc-day's drive u phi(u): phi rises from 0 to 1 (at u = 1) through 1/2
+ * near u_f -- low forces recruit the low-threshold, fatigue-resistant
+ * units first (the size principle), hard ones every unit. */
+static double day_drive(const struct sim_fatigue_params *p, double at)
+{
+	double u = day_u(p, at);
+	if (!(u > 0))
+		return 0;
+	double uq = pow(u, p->q), fq = pow(p->u_f, p->q);
+	return u * (1 + fq) * uq / (uq + fq);
+}
+
+/* The drive: a_t (clamped to [0, 1]) for 3cc-table1; day_drive for 3cc-day. */
+double sim_fatigue_drive(const struct sim_fatigue_params *p, double a_t)
+{
+	double at = clamp01(a_t);
+	if (p->model != SIM_FATIGUE_MODEL_DAY)
+		return at;
+	return day_drive(p, at);
+}
+
+/* R_e at a_t.  3cc-table1: r R at rest, R in work (rest_weight's blend).
+ * 3cc-day: R (1 + (r - 1) w(u)), w = 1 / (1 + (u / u_half)^p), which is 1
+ * at u = 0 (full rest recovery), 1/2 at u_half and falls to 0 as the
+ * contraction occludes the muscle's blood flow. */
+static double recovery_eff(const struct sim_fatigue_params *p, double at)
+{
+	if (p->model != SIM_FATIGUE_MODEL_DAY)
+		return p->R * (1 + (p->r - 1) * rest_weight(p, at));
+	double u = day_u(p, at);
+	double w = u > 0 ? 1 / (1 + pow(u / p->u_half, p->p)) : 1;
+	return p->R * (1 + (p->r - 1) * w);
+}
+
+double sim_fatigue_recovery(const struct sim_fatigue_params *p, double a_t)
+{
+	return recovery_eff(p, clamp01(a_t));
+}
+
+double sim_fatigue_slow_drive(const struct sim_fatigue_params *p, double a_t)
+{
+	if (p->model != SIM_FATIGUE_MODEL_DAY)
+		return 0;
+	double u = day_u(p, clamp01(a_t));
+	return u > 0 ? pow(u, p->s) : 0;
+}
+
+/* dM_A/dt and dM_F/dt of docs/design.md §3.3 at (ma, mf) for target activation
+ * a_t (clamped to [0, 1]); M_R = 1 - ma - mf.  The fatigue flux is F M_A u
+ * with u = sim_fatigue_drive (a_t itself for 3cc-table1).  No checks,
+ * cannot fail. */
 void sim_fatigue_deriv(const struct sim_fatigue_params *p, double ma, double mf, double a_t, double *dma,
 		       double *dmf)
 {
 	double at = clamp01(a_t);
-	double a = ma * at;
+	double a = ma * sim_fatigue_drive(p, at);
 	double re = recovery_eff(p, at);
 	double mr = 1 - ma - mf;
 	*dmf = p->F * a - re * mf;
@@ -147,7 +236,7 @@ struct fat_prop {
 static void sys_init(const struct sim_fatigue_params *p, double a_t, struct fat_sys *y)
 {
 	double at = clamp01(a_t);
-	double fa = p->F * at, re = recovery_eff(p, at), ld = p->LD;
+	double fa = p->F * sim_fatigue_drive(p, at), re = recovery_eff(p, at), ld = p->LD;
 	y->a11 = -(ld + fa);
 	y->a12 = -ld;
 	y->a21 = fa;

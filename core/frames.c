@@ -70,11 +70,11 @@ int sim_frames_path(const char *frames_dir, const char *activity, enum sim_sex s
 
 /* The content version of the files a run of a built-in activity reads, in
  * sim_prepare's order (hyoid.json, subjects.json, hbe.json,
- * fatigue_levels.json, activities/ACTIVITY.sto).  `htat-sim frames`
+ * fatigue_models.json, fatigue_levels.json, activities/ACTIVITY.sto).  `htat-sim frames`
  * refuses to write a file when this differs from sim_prepare's version. */
 unsigned long long sim_frames_model_version(const char *models_dir, const char *activity)
 {
-	static const char *const files[] = {"hyoid.json", "subjects.json", "hbe.json", "fatigue_levels.json"};
+	static const char *const files[] = {"hyoid.json", "subjects.json", "hbe.json", "fatigue_models.json", "fatigue_levels.json"};
 	char path[4096];
 	unsigned long long h = SIM_HASH64_INIT;
 	for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {

@@ -105,6 +105,8 @@ struct mstate {
 	struct sim_fatigue_params fat[2];
 	struct sim_strength_ctx *sc; /* made once, reused at every row */
 	double *ma, *mf, *cap, *abar, *rebar, *abar1, *rebar1, *ma0s, *mf0s;
+	double *ms, *ms0s, *mft; /* 3cc-day's slow pool M_S, at the step's start; M_F + M_S for CMC */
+	double *sbar, *sbar1;    /* 3cc-day: the cycle means of the slow drive M_A u^s, at the step's ends */
 	double fresh_e, fresh_f;
 	double total, t, cum, h; /* mission time in all, now, impulse so far, next step's bound */
 	struct sim_mission_result *res;
@@ -127,30 +129,38 @@ static int add_row(struct mstate *s, const struct sim_mission_row *r, char *err)
 }
 
 /* The drive of the cycle o: each muscle's trapezoid means over the frames
- * (the frame value for a single-frame cycle) of a and of R_e(a_t). */
-static void cycle_drive(const struct mstate *s, const struct sim_cmc_out *o, double *abar, double *rebar)
+ * (the frame value for a single-frame cycle) of a, of R_e(a_t) and of
+ * the slow drive M_A u^s (3cc-day). */
+static void cycle_drive(const struct mstate *s, const struct sim_cmc_out *o, double *abar, double *rebar,
+			double *sbar)
 {
 	const struct sim_model *m = s->m;
 	const int nm = m->nmuscles, nf = o->nframes;
 	const double T = o->t[nf - 1] - o->t[0];
 	for (int k = 0; k < nm; k++) {
 		const struct sim_fatigue_params *fp = &s->fat[m->muscles[k].group];
-		double sa = 0, sr = 0, pa = 0, pr = 0;
+		double sa = 0, sr = 0, ss = 0, pa = 0, pr = 0, ps = 0;
 		for (int i = 0; i < nf; i++) {
 			double a = o->act[(size_t)i * nm + k], ma = o->ma[(size_t)i * nm + k];
 			double at = ma > 1e-12 ? a / ma : 0;
+			/* 3cc-day: the flux is F M_A times the drive of a_t (the part
+			 * above the floor); 3cc-table1's drive is a = M_A a_t itself */
+			if (fp->model == SIM_FATIGUE_MODEL_DAY)
+				a = ma * sim_fatigue_drive(fp, at);
 			double dma, dmf;
 			sim_fatigue_deriv(fp, 0, 1, at, &dma, &dmf); /* dM_F = -R_e at M_F = 1, a = 0 */
-			double re = -dmf;
+			double re = -dmf, sd = ma * sim_fatigue_slow_drive(fp, at);
 			if (i > 0) {
 				double dt = o->t[i] - o->t[i - 1];
 				sa += 0.5 * dt * (a + pa);
 				sr += 0.5 * dt * (re + pr);
+				ss += 0.5 * dt * (sd + ps);
 			}
-			pa = a, pr = re;
+			pa = a, pr = re, ps = sd;
 		}
 		abar[k] = T > 0 ? sa / T : pa;
 		rebar[k] = T > 0 ? sr / T : pr;
+		sbar[k] = T > 0 ? ss / T : ps;
 	}
 }
 
@@ -159,11 +169,19 @@ static void cycle_drive(const struct mstate *s, const struct sim_cmc_out *o, dou
  * and the cycle's output (caller frees).  The row's strength and effort
  * are strength_row's, once the state of the row is final. */
 static int cycle(struct mstate *s, const struct sim_mission_segment *seg, double t, struct sim_mission_row *row,
-		 double *abar, double *rebar, struct sim_cmc_out **outp, char *err)
+		 int at_end, struct sim_cmc_out **outp, char *err)
 {
 	char e2[SIM_ERR_LEN];
 	struct sim_cmc_out *o = NULL;
-	int rc = sim_cmc_run(s->m, seg->hbe, seg->activity, s->mf, &s->o->cmc, &o, e2);
+	/* 3cc-day: CMC starts from M_F + M_S unavailable; over one cycle the
+	 * slow pool (1/Rs of an hour) is held */
+	const double *mf = s->mf;
+	if (s->fat[0].model == SIM_FATIGUE_MODEL_DAY || s->fat[1].model == SIM_FATIGUE_MODEL_DAY) {
+		for (int k = 0; k < s->m->nmuscles; k++)
+			s->mft[k] = fmin(s->mf[k] + s->ms[k], 1 - 1e-9);
+		mf = s->mft;
+	}
+	int rc = sim_cmc_run(s->m, seg->hbe, seg->activity, mf, &s->o->cmc, &o, e2);
 	if (rc != 0)
 		return sim_error(err, rc, "mission at t = %.0f s (%s): %s", t, sim_activity_name(seg->activity), e2);
 	s->res->cmc_cycles++;
@@ -174,7 +192,10 @@ static int cycle(struct mstate *s, const struct sim_mission_segment *seg, double
 	row->t1c7_peak_N = sum.t1c7_peak_N;
 	row->t1c7_mean_N = sum.t1c7_mean_N;
 	row->t1c7_impulse_per_min_Ns = 60 * sum.t1c7_mean_N;
-	cycle_drive(s, o, abar, rebar);
+	if (at_end)
+		cycle_drive(s, o, s->abar1, s->rebar1, s->sbar1);
+	else
+		cycle_drive(s, o, s->abar, s->rebar, s->sbar);
 	rc = sim_effort_demand_peaks(s->m, seg->hbe, seg->activity, o, &row->extension_demand_peak_Nm,
 				     &row->flexion_demand_peak_Nm, e2);
 	if (rc != 0) {
@@ -192,7 +213,7 @@ static int strength_row(struct mstate *s, double t, struct sim_mission_row *row,
 	int nm = m->nmuscles, rc;
 	char e2[SIM_ERR_LEN];
 	for (int k = 0; k < nm; k++)
-		s->cap[k] = fmin(fmax(1 - s->mf[k], 0), 1);
+		s->cap[k] = fmin(fmax(1 - s->mf[k] - s->ms[k], 0), 1);
 	struct sim_strength st;
 	if ((rc = sim_strength_eval_muscles(s->sc, 1, 1, s->cap, &st, e2)) != 0)
 		return sim_error(err, rc, "mission at t = %.0f s: %s", t, e2);
@@ -205,9 +226,9 @@ static int strength_row(struct mstate *s, double t, struct sim_mission_row *row,
 	row->mf_extensor_max = row->mf_flexor_max = 0;
 	for (int k = 0; k < nm; k++) {
 		if (m->muscles[k].group == SIM_GROUP_EXTENSOR)
-			row->mf_extensor_max = fmax(row->mf_extensor_max, s->mf[k]);
+			row->mf_extensor_max = fmax(row->mf_extensor_max, s->mf[k] + s->ms[k]);
 		else
-			row->mf_flexor_max = fmax(row->mf_flexor_max, s->mf[k]);
+			row->mf_flexor_max = fmax(row->mf_flexor_max, s->mf[k] + s->ms[k]);
 	}
 	return 0;
 }
@@ -220,26 +241,38 @@ static double step_limit(const struct mstate *s)
 	for (int k = 0; k < s->m->nmuscles; k++) {
 		const struct sim_fatigue_params *fp = &s->fat[s->m->muscles[k].group];
 		double gap = fabs(fp->F * s->abar[k] / s->rebar[k] - s->mf0s[k]);
-		if (gap <= s->o->dmf_max)
-			continue;
-		lim = fmin(lim, -log1p(-s->o->dmf_max / gap) / s->rebar[k]);
+		if (gap > s->o->dmf_max)
+			lim = fmin(lim, -log1p(-s->o->dmf_max / gap) / s->rebar[k]);
+		if (fp->model == SIM_FATIGUE_MODEL_DAY) {
+			gap = fabs(fp->Fs * s->sbar[k] / fp->Rs - s->ms0s[k]);
+			if (gap > s->o->dmf_max)
+				lim = fmin(lim, -log1p(-s->o->dmf_max / gap) / fp->Rs);
+		}
 	}
 	return lim;
 }
 
 /* The state's per-muscle vectors, for allocating and freeing them. */
-#define STATE_NVEC 9
+#define STATE_NVEC 14
 static void state_vectors(struct mstate *s, double **v[STATE_NVEC])
 {
-	double **w[STATE_NVEC] = {&s->ma, &s->mf, &s->cap, &s->abar, &s->rebar, &s->abar1, &s->rebar1, &s->ma0s, &s->mf0s};
+	double **w[STATE_NVEC] = {&s->ma,    &s->mf,   &s->cap,  &s->abar, &s->rebar, &s->abar1,
+				  &s->rebar1, &s->ma0s, &s->mf0s, &s->ms,   &s->ms0s,  &s->mft, &s->sbar, &s->sbar1};
 	memcpy(v, w, sizeof w);
 }
 
 static int setup_state(struct mstate *s, const struct sim_model *m, const double *mf0, char *err)
 {
 	int nm = m->nmuscles;
-	sim_fatigue_params_default(SIM_GROUP_FLEXOR, &s->fat[SIM_GROUP_FLEXOR]);
-	sim_fatigue_params_default(SIM_GROUP_EXTENSOR, &s->fat[SIM_GROUP_EXTENSOR]);
+	/* the run's fatigue model (CMC's); a fatigue level's M_F starts in the
+	 * fast pool (a level is a strength, not a history), M_S = 0 */
+	s->fat[SIM_GROUP_FLEXOR] = s->o->cmc.fatigue[SIM_GROUP_FLEXOR];
+	s->fat[SIM_GROUP_EXTENSOR] = s->o->cmc.fatigue[SIM_GROUP_EXTENSOR];
+	for (int g = 0; g < 2; g++) {
+		int rc = sim_fatigue_params_check(&s->fat[g], err);
+		if (rc != 0)
+			return rc;
+	}
 	double **v[STATE_NVEC];
 	state_vectors(s, v);
 	for (int i = 0; i < STATE_NVEC; i++)
@@ -337,6 +370,14 @@ static int plan_check(const struct sim_mission_segment *segs, int nsegs, const s
 	return 0;
 }
 
+/* The slow pool over dt under the mean slow drive sbar (<M_A u^s>):
+ * M_S -> Fs sbar / Rs at rate Rs (exact). */
+static void slow_advance(const struct sim_fatigue_params *fp, double sbar, double dt, double *ms)
+{
+	double mss = fp->Fs * sbar / fp->Rs;
+	*ms = fmin(fmax(mss + (*ms - mss) * exp(-fp->Rs * dt), 0), 1);
+}
+
 /* The reference's step: CMC's own state after the cycle o, or after the
  * part of it the segment has left. */
 static double step_every_cycle(struct mstate *s, const struct sim_cmc_out *o, double left, double T)
@@ -349,7 +390,18 @@ static double step_every_cycle(struct mstate *s, const struct sim_cmc_out *o, do
 	}
 	memcpy(s->ma, &o->ma[(size_t)i * nm], sizeof(double) * (size_t)nm);
 	memcpy(s->mf, &o->mf[(size_t)i * nm], sizeof(double) * (size_t)nm);
-	return left < T || T <= 0 ? left : T;
+	double dt = left < T || T <= 0 ? left : T;
+	/* 3cc-day: CMC carried M_F + M_S; the slow pool moves by the cycle's drive */
+	for (int k = 0; k < nm; k++) {
+		const struct sim_fatigue_params *fp = &s->fat[s->m->muscles[k].group];
+		if (fp->model != SIM_FATIGUE_MODEL_DAY)
+			continue;
+		double f = s->mf[k] - s->ms0s[k];
+		s->mf[k] = f > 0 ? f : 0;
+		slow_advance(fp, s->sbar[k], dt, &s->ms[k]);
+		s->ma[k] = fmin(s->ma[k], fmax(0, 1 - s->mf[k] - s->ms[k]));
+	}
+	return dt;
 }
 
 /* The multi-rate step's length (whole cycles within the bounds, no sliver
@@ -370,6 +422,11 @@ static double step_predict(struct mstate *s, double left, double T)
 	for (int k = 0; k < s->m->nmuscles; k++) {
 		const struct sim_fatigue_params *fp = &s->fat[s->m->muscles[k].group];
 		sim_mission_advance(fp->F, fp->LD, s->abar[k], s->rebar[k], dt, &s->ma[k], &s->mf[k]);
+		if (fp->model == SIM_FATIGUE_MODEL_DAY) {
+			s->ms[k] = s->ms0s[k];
+			slow_advance(fp, s->sbar[k], dt, &s->ms[k]);
+			s->ma[k] = fmin(s->ma[k], fmax(0, 1 - s->mf[k] - s->ms[k]));
+		}
 	}
 	return dt;
 }
@@ -387,6 +444,13 @@ static void step_correct(struct mstate *s, double dt)
 				    dt, &ma, &mf);
 		e = fmax(e, fabs(mf - s->mf[k]));
 		s->ma[k] = ma, s->mf[k] = mf;
+		if (fp->model == SIM_FATIGUE_MODEL_DAY) {
+			double ms = s->ms0s[k];
+			slow_advance(fp, 0.5 * (s->sbar[k] + s->sbar1[k]), dt, &ms);
+			e = fmax(e, fabs(ms - s->ms[k]));
+			s->ms[k] = ms;
+			s->ma[k] = fmin(s->ma[k], fmax(0, 1 - s->mf[k] - s->ms[k]));
+		}
 	}
 	double grow = e > 0 ? 0.9 * sqrt(s->o->err_max / e) : 2;
 	s->h = dt * fmin(fmax(grow, 0.5), 2);
@@ -402,6 +466,7 @@ static int macro_step(struct mstate *s, const struct sim_mission_segment *seg, i
 	const double left = end - s->t, T = row->cycle_s;
 	memcpy(s->ma0s, s->ma, sizeof(double) * (size_t)nm);
 	memcpy(s->mf0s, s->mf, sizeof(double) * (size_t)nm);
+	memcpy(s->ms0s, s->ms, sizeof(double) * (size_t)nm);
 	double dt = every ? step_every_cycle(s, *o, left, T) : step_predict(s, left, T);
 	sim_cmc_out_free(*o);
 	*o = NULL;
@@ -411,7 +476,7 @@ static int macro_step(struct mstate *s, const struct sim_mission_segment *seg, i
 		return rc;
 	double mean0 = row->t1c7_mean_N;
 	memset(row, 0, sizeof *row);
-	if ((rc = cycle(s, seg, s->t + dt, row, s->abar1, s->rebar1, o, err)) != 0)
+	if ((rc = cycle(s, seg, s->t + dt, row, 1, o, err)) != 0)
 		return rc;
 	if (!every)
 		step_correct(s, dt);
@@ -419,6 +484,7 @@ static int macro_step(struct mstate *s, const struct sim_mission_segment *seg, i
 		return rc;
 	memcpy(s->abar, s->abar1, sizeof(double) * (size_t)nm);
 	memcpy(s->rebar, s->rebar1, sizeof(double) * (size_t)nm);
+	memcpy(s->sbar, s->sbar1, sizeof(double) * (size_t)nm);
 	s->cum += every ? mean0 * dt : 0.5 * (mean0 + row->t1c7_mean_N) * dt;
 	s->t += dt;
 	row->time_s = s->t;
@@ -438,7 +504,7 @@ static int run_segment(struct mstate *s, const struct sim_mission_segment *seg, 
 	struct sim_cmc_out *o = NULL;
 	struct sim_mission_row row;
 	memset(&row, 0, sizeof row);
-	int rc = cycle(s, seg, s->t, &row, s->abar, s->rebar, &o, err);
+	int rc = cycle(s, seg, s->t, &row, 0, &o, err);
 	if (rc == 0)
 		rc = strength_row(s, s->t, &row, err);
 	row.time_s = s->t;

@@ -74,6 +74,14 @@ int sim_prepare(const char *md, const struct sim_setup *s, const char *model_fil
 	}
 	snprintf(path, sizeof path, "%s/hbe.json", md);
 	out->version = sim_hash_file(path, out->version);
+	/* the fatigue model's constants; their file is part of what a run is of */
+	snprintf(path, sizeof path, "%s/fatigue_models.json", md);
+	out->version = sim_hash_file(path, out->version);
+	if ((rc = sim_fatigue_models_load(path, s->fatigue_model, out->fatigue, err)) != 0)
+		goto fail;
+	for (int g = 0; g < 2; g++)
+		if (s->fatigue_model == SIM_FATIGUE_MODEL_DAY)
+			out->fatigue[g].floor = s->min_control;
 	snprintf(path, sizeof path, "%s/fatigue_levels.json", md);
 	out->version = sim_hash_file(path, out->version);
 

@@ -20,6 +20,23 @@
 const char *const sim_activity_names[] = {"walk", "run", "prone", "stand", NULL};
 static const char *const fatigue_names[SIM_NFATIGUE] = {"none", "mild", "moderate", "severe"};
 
+static const char *const model_names[SIM_NFATIGUE_MODELS] = {"3cc-day", "3cc-table1"};
+
+int sim_fatigue_model_parse(const char *s, enum sim_fatigue_model *out)
+{
+	for (int i = 0; i < SIM_NFATIGUE_MODELS; i++)
+		if (strcmp(s, model_names[i]) == 0) {
+			*out = (enum sim_fatigue_model)i;
+			return 0;
+		}
+	return SIM_EINVAL;
+}
+
+const char *sim_fatigue_model_name(enum sim_fatigue_model m)
+{
+	return (int)m >= 0 && m < SIM_NFATIGUE_MODELS ? model_names[m] : "unknown";
+}
+
 int sim_fatigue_parse(const char *s, enum sim_fatigue_level *out)
 {
 	for (int i = 0; i < SIM_NFATIGUE; i++) {
@@ -191,6 +208,7 @@ void sim_setup_defaults(struct sim_setup *s)
 	snprintf(s->activity, sizeof s->activity, "walk");
 	s->strength_percentile = 50;
 	s->fatigue = SIM_FATIGUE_NONE;
+	s->fatigue_model = SIM_FATIGUE_MODEL_DAY;
 	s->min_control = SIM_MIN_CONTROL_DEFAULT;
 }
 
@@ -426,7 +444,7 @@ int sim_setup_parse(const char *json, size_t len, const struct sim_hbe_preset *p
 		goto out;
 	}
 	static const char *const keys[] = {"sex",   "stature_m", "body_mass_kg", "activity", "activity_version",
-					   "hbe",   "strength_percentile", "fatigue", "label", "cmc", "mission", NULL};
+					   "hbe",   "strength_percentile", "fatigue", "fatigue_model", "label", "cmc", "mission", NULL};
 	json_object_foreach(root, key, v)
 	{
 		int known = 0;
@@ -437,7 +455,7 @@ int sim_setup_parse(const char *json, size_t len, const struct sim_hbe_preset *p
 			snprintf(f, sizeof f, "%.40s", key);
 			rc = bad(field, f, err,
 				 "unknown key (sex, stature_m, body_mass_kg, activity, activity_version, hbe, "
-				 "strength_percentile, fatigue, label, cmc, mission)");
+				 "strength_percentile, fatigue, fatigue_model, label, cmc, mission)");
 			goto out;
 		}
 	}
@@ -461,6 +479,13 @@ int sim_setup_parse(const char *json, size_t len, const struct sim_hbe_preset *p
 		goto out;
 	if (s.strength_percentile < 5 || s.strength_percentile > 95) {
 		rc = bad(field, "strength_percentile", err, "must be from 5 to 95");
+		goto out;
+	}
+	v = json_object_get(root, "fatigue_model");
+	s.fatigue_model = SIM_FATIGUE_MODEL_DAY;
+	if (v != NULL &&
+	    (!json_is_string(v) || sim_fatigue_model_parse(json_string_value(v), &s.fatigue_model) != 0)) {
+		rc = bad(field, "fatigue_model", err, "must be \"3cc-day\" or \"3cc-table1\"");
 		goto out;
 	}
 	v = json_object_get(root, "fatigue");
@@ -510,6 +535,9 @@ char *sim_setup_to_json(const struct sim_setup *s)
 	 * are its segments') */
 	if (s->activity_version[0] && s->nsegments == 0)
 		json_object_set_new(j, "activity_version", json_string(s->activity_version));
+	/* always written: the default changed (3cc-table1 until 3cc-day), so a
+	 * stored setup says which model its run used */
+	json_object_set_new(j, "fatigue_model", json_string(sim_fatigue_model_name(s->fatigue_model)));
 	/* omitted at the default, so that every setup before it keeps its text */
 	if (s->min_control != SIM_MIN_CONTROL_DEFAULT)
 		json_object_set_new(j, "cmc", json_pack("{s:f}", "min_control", s->min_control));

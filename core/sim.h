@@ -397,7 +397,9 @@ void sim_strength_free(struct sim_strength_ctx *c);
 int sim_strength_eval(struct sim_strength_ctx *c, double extensor_scale, double flexor_scale,
 		      double ma_extensor, double ma_flexor, struct sim_strength *out, char *err);
 /* The same with each muscle's own available fraction ma[k] (nmuscles
- * values in [0, 1]): the strength of a neck fatigued muscle by muscle. */
+ * values in [0, 1]): the strength of a neck fatigued muscle by muscle.  A
+ * direction whose muscles cannot hold the neutral posture at all (the
+ * linear program infeasible with no test force) has strength 0. */
 int sim_strength_eval_muscles(struct sim_strength_ctx *c, double extensor_scale, double flexor_scale,
 			      const double *ma, struct sim_strength *out, char *err);
 /* Find the scales that give the target strengths (relative tolerance tol). */
@@ -588,17 +590,108 @@ int sim_activity_check(const char *text, size_t len, const struct sim_coord_rang
 /* fatigue.c -- the three-compartment muscle fatigue model (docs/design.md §3.3)  */
 /* ------------------------------------------------------------------------ */
 
+/* The fatigue models a setup may name ("fatigue_model"): HTAT Table 1's
+ * three-compartment model as published (fitted to endurance at 10-90 %
+ * MVC) and the day model (the default: calibrated for hours at low load,
+ * models/fatigue_models.json, docs/validation.md). */
+enum sim_fatigue_model { SIM_FATIGUE_MODEL_DAY = 0, SIM_FATIGUE_MODEL_TABLE1 = 1 };
+#define SIM_NFATIGUE_MODELS 2
+/* "3cc-day" / "3cc-table1"; 0 or SIM_EINVAL. */
+int sim_fatigue_model_parse(const char *s, enum sim_fatigue_model *out);
+const char *sim_fatigue_model_name(enum sim_fatigue_model m);
+
 struct sim_fatigue_params {
 	double F;      /* fatigue rate, 1/s */
-	double R;      /* recovery rate, 1/s */
+	double R;      /* recovery rate while working hard, 1/s */
 	double r;      /* rest recovery multiplier */
 	double LD;     /* resting -> available rate, 1/s (10) */
-	double rest_at; /* target activation below which the muscle rests */
+	double rest_at; /* 3cc-table1: target activation below which the muscle rests */
+	/* 3cc-day (model == SIM_FATIGUE_MODEL_DAY); unused by 3cc-table1: */
+	int model;     /* enum sim_fatigue_model */
+	double floor;  /* drive u = max(0, a_t - floor) / (1 - floor): CMC's control floor, 0 alone */
+	double u_half; /* recovery R_e = R (1 + (r - 1) w), w = 1 / (1 + (u / u_half)^p) */
+	double p;
+	double u_f;    /* fatigue rate F phi(u), phi = (1 + u_f^q) u^q / (u^q + u_f^q): 1 at u = 1 */
+	double q;
+	double Fs;     /* slow (long-lasting) fatigue: dM_S/dt = Fs M_A u^s - Rs M_S, 1/s */
+	double Rs;     /* 1/s */
+	double s;      /* the slow pool's exponent: it spares low forces (u^s, s >= 1) */
 };
 
-/* HTAT Table 1: extensors F 0.003604, R 0.000347, r 25.02088; flexors
- * F 0.006766, R 0.000867, r 14.971507; L_D 10 s^-1. */
 void sim_fatigue_params_default(enum sim_group g, struct sim_fatigue_params *p);
+/* Both groups' parameters of a model from models/fatigue_models.json
+ * (format "htat-fatigue-models/1"): p[SIM_GROUP_FLEXOR], p[SIM_GROUP_EXTENSOR].
+ * 3cc-table1's are checked equal to sim_fatigue_params_default.  0, a
+ * negated errno (the file), SIM_EPARSE naming the key. */
+int sim_fatigue_models_load(const char *path, enum sim_fatigue_model m, struct sim_fatigue_params p[2], char *err);
+/* The fatigue drive of a target activation, the flux being F M_A times it:
+ * a_t itself for 3cc-table1; for 3cc-day u phi(u), u the part of a_t above
+ * the floor; and the recovery rate R_e at a_t. */
+double sim_fatigue_drive(const struct sim_fatigue_params *p, double a_t);
+double sim_fatigue_recovery(const struct sim_fatigue_params *p, double a_t);
+/* 3cc-day's slow drive u^s (the slow flux is Fs M_A times it); 0 for
+ * 3cc-table1, which has no slow pool. */
+double sim_fatigue_slow_drive(const struct sim_fatigue_params *p, double a_t);
+/* 0, or SIM_EINVAL naming the first parameter out of its domain. */
+int sim_fatigue_params_check(const struct sim_fatigue_params *p, char *err);
+
+/* The protocol bench: one muscle from fresh through phases, each a
+ * duration and a load: load in (0, 1) is a force held at that fraction of
+ * the fresh muscle's strength (a = M_A a_t = load while the muscle can,
+ * a_t = load / M_A), load >= 1 is a maximal effort (a_t = 1), 0 is rest.
+ * The state is (M_A, M_F, M_S), M_R = 1 - M_A - M_F - M_S; the capacity
+ * (the strength fraction a maximal contraction could reach) is
+ * 1 - M_F - M_S.  Steps of at most 0.5 s with a_t held over each (the
+ * fast pair exactly, sim_fatigue_step; the slow pool exactly). */
+struct sim_fatigue_phase {
+	double duration_s;
+	double load;
+};
+struct sim_fatigue_sample {
+	double t_s, capacity, mf, ms;
+};
+struct sim_fatigue_bench {
+	double failure_s;        /* first time a held load exceeded M_A + M_R, NaN if never */
+	double capacity_end, mf_end, ms_end, ma_end;
+	double mf_max;           /* largest M_F + M_S over the protocol */
+	int nsamples;            /* capacity every sample_s (and at the end) */
+	struct sim_fatigue_sample *samples; /* malloc'd, free() */
+};
+/* The phases (nphases, repeated until duration_s; the state may start
+ * from ma0, mf0, ms0 instead of fresh when start is not NULL: {M_A, M_F,
+ * M_S}).  sample_s <= 0: no samples.  stop_at_failure: end at the first
+ * failure.  0, SIM_EINVAL naming the argument, SIM_ENOMEM. */
+int sim_fatigue_bench_run(const struct sim_fatigue_params *p, const struct sim_fatigue_phase *ph, int nphases,
+			  double duration_s, const double *start, double sample_s, int stop_at_failure,
+			  struct sim_fatigue_bench *out, char *err);
+/* The figures of the targets of docs/validation.md on the bench (one
+ * muscle, no control floor): loss after 60 min at 5 %; endurance at a
+ * sustained 20, 30, 50 % and Table 1's (the same F, R, r); capacity after
+ * 15 min of 7 s maximal / 3 s rest; failure time at 8 % and 10 % (NaN:
+ * held 8 h); intermittent 10 s on / 5 s off at a mean 10 % (7 h) and 14 %
+ * (1 h, 3 h); a sustained stand_load (the head-holding muscles' drive when
+ * standing) for 30 min and 4 h and its largest M_F + M_S; the
+ * intermittent 14 % for 2 h then rest: the fraction of the loss back
+ * after 5 min and the time to 95 % of fresh. */
+struct sim_fatigue_day_figs {
+	double loss_5pct_60min;
+	double endurance_s[3], endurance_table1_s[3];
+	double mvc_7_3_15min;
+	double failure_8pct_s, endurance_10pct_s;
+	double int10_cap_7h, int14_cap_1h, int14_cap_3h;
+	double stand_cap_30min, stand_cap_4h, stand_mf_max_4h;
+	double task_capacity_end, rest_recovered_5min, rest_to_95_s;
+	int held_forever_10pct; /* R / F >= 0.10: Table 1's rates hold 10 % for ever */
+};
+int sim_fatigue_day_figures(const struct sim_fatigue_params *p, double stand_load, struct sim_fatigue_day_figs *f,
+			    char *err);
+/* The fit's objective: squared distances to the targets' centres and
+ * hinges past their bounds, each scaled by its tolerance. */
+double sim_fatigue_day_score(const struct sim_fatigue_day_figs *f);
+/* Fit u_half, p, u_f, q, Fs, s of p (3cc-day; F, R, r kept, Rs one hour) to the targets from p
+ * as the start (NLopt Sbplx, deterministic).  0, SIM_EINVAL, SIM_ENUMERIC. */
+int sim_fatigue_day_fit(struct sim_fatigue_params *p, double stand_load, int max_evals, double *score, char *err);
+
 /* The calibration protocol: work_s at a_t = 1, rest_s at a_t = 0, repeated
  * for duration_s from a fresh muscle. *peaks (free(), may be NULL) gets the
  * peak activation of each contraction; ma_end, mf_end the final state. */
@@ -665,6 +758,7 @@ struct sim_setup {
 	struct sim_hbe hbe;            /* mass 0 = no HBE */
 	double strength_percentile;    /* 5..95 */
 	enum sim_fatigue_level fatigue;
+	enum sim_fatigue_model fatigue_model; /* "fatigue_model", default 3cc-day */
 	char label[SIM_LABEL_LEN];
 	double min_control;            /* advanced: "cmc": {"min_control": X}, CMC's control floor, 0..0.1 */
 	int nsegments;                 /* 0: one cycle of the activity; else a mission */
@@ -768,6 +862,7 @@ struct sim_cmc_opts {
 	double kp, kv;       /* 100 s^-2, 20 s^-1 */
 	double reserve_opt;  /* N m: reserve cost (tau / reserve_opt)^2, 0.1 */
 	double min_control;  /* lower bound of muscle controls, 0.02 */
+	struct sim_fatigue_params fatigue[2]; /* per enum sim_group; default 3cc-table1 (Table 1) */
 	double rtol, atol;   /* CVODE tolerances, 1e-4 and 2e-5 (rates: 100 atol) */
 	enum sim_cmc_scheme scheme; /* SIM_CMC_SPLIT */
 	/* Called after every window with the fraction done; may be NULL. A
@@ -863,6 +958,7 @@ struct sim_prepared {
 	struct sim_subject subject;    /* zero when a model file is used as it is */
 	struct sim_strength strength;  /* fresh strength and the scale factors used */
 	double mf_extensor, mf_flexor; /* the level's initial M_F per group */
+	struct sim_fatigue_params fatigue[2]; /* the setup's fatigue model, per enum sim_group (floor = min_control) */
 	unsigned long long version;    /* content hash of every file used */
 	char model_warning[SIM_ERR_LEN]; /* "" or what an .osim model file's import changed */
 };

@@ -117,8 +117,13 @@ fail:
 	return NULL;
 }
 
+/* solve_lp's answer for per-muscle fractions that cannot hold the neutral
+ * posture even with no test force (positive: not one of sim.h's errors). */
+#define LP_CANNOT_HOLD 1
+
 /* Largest P (N) in direction dir (+1: +x, extension test; -1: flexion).
- * mak (NULL = by group: mae, maf) is each muscle's own available fraction. */
+ * mak (NULL = by group: mae, maf) is each muscle's own available fraction;
+ * with mak, infeasibility is LP_CANNOT_HOLD (err says it), else an error. */
 static int solve_lp(struct sim_strength_ctx *c, double dir, double se, double sf, double mae, double maf,
 		    const double *mak, double *P, char *err)
 {
@@ -181,6 +186,8 @@ static int solve_lp(struct sim_strength_ctx *c, double dir, double se, double sf
 	}
 	if (r == GLP_ENOPFS) {
 		rc = sim_error(err, SIM_ENUMERIC, "strength: no muscle forces hold the neck in equilibrium");
+		if (mak != NULL) /* a fatigued neck: sim_strength_eval_muscles says 0 */
+			rc = LP_CANNOT_HOLD;
 		goto out;
 	}
 	if (r != 0 || glp_get_status(lp) != GLP_OPT) {
@@ -225,10 +232,16 @@ int sim_strength_eval_muscles(struct sim_strength_ctx *c, double extensor_scale,
 	for (int k = 0; k < c->nm; k++)
 		if (!(ma[k] >= 0 && ma[k] <= 1))
 			return sim_error(err, SIM_EINVAL, "strength: available fraction M_A of muscle %d must be in [0, 1]", k);
-	double pe, pf;
+	double pe = 0, pf = 0;
+	/* muscles too fatigued to hold the neutral posture at all have no
+	 * strength left in that direction: 0, not an error (a mission runs on) */
 	int rc = solve_lp(c, +1.0, extensor_scale, flexor_scale, 1, 1, ma, &pe, err);
+	if (rc == LP_CANNOT_HOLD)
+		pe = 0, rc = 0;
 	if (rc == 0)
 		rc = solve_lp(c, -1.0, extensor_scale, flexor_scale, 1, 1, ma, &pf, err);
+	if (rc == LP_CANNOT_HOLD)
+		pf = 0, rc = 0;
 	if (rc != 0)
 		return rc;
 	out->extension_Nm = pe * c->lever;

@@ -14,8 +14,10 @@
 # 0.15 kg mount): 1.96 kg, centre of mass [0.0281, 0.0232, 0] m relative to
 # the head's centre of mass (x anterior, y superior, z right; 28.1 mm
 # anterior, 23.2 mm superior), inertia as in the preset; walking (one gait
-# cycle), strength percentile 50, no fatigue.  The preset's mass properties
-# are read from GET /api/v1/options, so the script follows models/hbe.json.
+# cycle), strength percentile 50, no fatigue, HTAT Table 1's fatigue model
+# ("fatigue_model": "3cc-table1": the study reproduces the paper's).  The
+# preset's mass properties are read from GET /api/v1/options, so the script
+# follows models/hbe.json.
 #
 # Four sweeps, each for female and male (sex is the sweep's first key):
 #   mass        hbe.mass_kg 1, 1.5, 2, 2.5, 3, 3.5, 4 at the base
@@ -101,7 +103,7 @@ BASECOM=$(jq -c .com_m "$TMP/preset.json")
 jq -n --slurpfile p "$TMP/preset.json" --arg v "$VERSION" --arg url "$URL" '{
 	htatd_url: $url, htatd_version: $v,
 	preset: $p[0],
-	setup: {activity: "walk", hbe: {preset: "ach-pvs14"}, strength_percentile: 50, fatigue: "none"}
+	setup: {activity: "walk", hbe: {preset: "ach-pvs14"}, strength_percentile: 50, fatigue: "none", fatigue_model: "3cc-table1"}
 }' >"$OUT/base.json"
 
 echo "htat-study: htatd $VERSION at $URL; base: ach-pvs14 ($(jq -r .mass_kg "$TMP/preset.json") kg," \
@@ -119,19 +121,19 @@ sweep() {
 
 SEXES='["female", "male"]'
 sweep mass "$(jq -n --argjson c "$BASECOM" --argjson s "$SEXES" '{
-	base: {sex: "female", activity: "walk", hbe: {mass_kg: 1, com_m: $c}, strength_percentile: 50, fatigue: "none"},
+	base: {sex: "female", activity: "walk", hbe: {mass_kg: 1, com_m: $c}, strength_percentile: 50, fatigue: "none", fatigue_model: "3cc-table1"},
 	vary: {sex: $s, "hbe.mass_kg": [1, 1.5, 2, 2.5, 3, 3.5, 4]},
 	label: "htat-study mass (at the ach-pvs14 centre of mass)"}')"
 sweep com "$(jq -n --argjson c "$BASECOM" --argjson s "$SEXES" '{
-	base: {sex: "female", activity: "walk", hbe: {mass_kg: 2, com_m: $c}, strength_percentile: 50, fatigue: "none"},
+	base: {sex: "female", activity: "walk", hbe: {mass_kg: 2, com_m: $c}, strength_percentile: 50, fatigue: "none", fatigue_model: "3cc-table1"},
 	vary: {sex: $s, "hbe.com_m[0]": [-0.02, 0, 0.02, 0.04, 0.06, 0.08, 0.10]},
 	label: "htat-study com (2 kg, y and z of ach-pvs14)"}')"
 sweep fatigue "$(jq -n --argjson s "$SEXES" '{
-	base: {sex: "female", activity: "walk", hbe: {preset: "ach-pvs14"}, strength_percentile: 50, fatigue: "none"},
+	base: {sex: "female", activity: "walk", hbe: {preset: "ach-pvs14"}, strength_percentile: 50, fatigue: "none", fatigue_model: "3cc-table1"},
 	vary: {sex: $s, fatigue: ["none", "mild", "moderate", "severe"]},
 	label: "htat-study fatigue (ach-pvs14)"}')"
 sweep population "$(jq -n --argjson s "$SEXES" '{
-	base: {sex: "female", activity: "walk", hbe: {preset: "ach-pvs14"}, strength_percentile: 50, fatigue: "none"},
+	base: {sex: "female", activity: "walk", hbe: {preset: "ach-pvs14"}, strength_percentile: 50, fatigue: "none", fatigue_model: "3cc-table1"},
 	vary: {sex: $s, strength_percentile: [5, 25, 50, 75, 95]},
 	label: "htat-study population (ach-pvs14)"}')"
 

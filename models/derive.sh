@@ -31,6 +31,9 @@ for k in prone prone-flat stand; do
 	HTAT_MODELS=models "$SIM" derive-activity --kind $k -o models/activities/$k.sto >/dev/null
 done
 HTAT_MODELS=models "$SIM" fatigue-table -o models/fatigue_levels.json
+# the fatigue models' constants: Table 1's, and 3cc-day's fit (about 5 min)
+"$SIM" calibrate-day >models/fatigue_models.json.tmp
+mv models/fatigue_models.json.tmp models/fatigue_models.json
 "$SIM" derive-population --data ../shared/data/anthropometry -o models/population.json
-echo "derive.sh: models/hyoid.json, subjects.json, fatigue_levels.json and activities/ regenerated" >&2
+echo "derive.sh: models/hyoid.json, subjects.json, fatigue_levels.json, fatigue_models.json and activities/ regenerated" >&2
 frames

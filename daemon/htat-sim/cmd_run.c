@@ -334,7 +334,7 @@ static const char help[] =
     "usage: htat-sim run (--setup FILE.json | --setup - | --sex S --activity A [options]) --out DIR\n"
     "       [--progress-fd N] [--series-bin] [--model FILE.json] [--activity-file FILE.sto]\n"
     "Run one simulation: computed muscle control of the neck model with fatigue.\n"
-    "The setup is DESIGN.md §5's object, e.g.\n"
+    "The setup is docs/design.md §5's object, e.g.\n"
     "  {\"sex\": \"female\", \"activity\": \"walk\",\n"
     "   \"hbe\": {\"mass_kg\": 2, \"com_m\": [0.04, 0.05, 0], \"inertia_kgm2\": [0.01, 0.012, 0.01]},\n"
     "   \"strength_percentile\": 50, \"fatigue\": \"moderate\", \"label\": \"ACH + PVS-14\"}\n"
@@ -660,9 +660,11 @@ static void add_metrics(json_t *o, const struct sim_summary *sum, int mission)
 		if (mt->mission && !mission)
 			continue; /* a mission's metric: not in other runs' summaries */
 		double v = sim_metric_value(mt, sum);
+		/* null: never reached (NaN), or unbounded (an effort against a
+		 * strength of 0: a mission's neck that has nothing left) */
 		json_object_set_new(o, mt->name,
 		                    mt->type == SIM_METRIC_STRING ? json_string(sim_metric_text(mt, sum))
-		                    : isnan(v)                    ? json_null()
+		                    : !isfinite(v)                ? json_null()
 		                    : mt->type == SIM_METRIC_INT  ? json_integer((json_int_t)v)
 		                                                  : json_real(v));
 	}
@@ -770,6 +772,8 @@ static int simulate(const struct run_args *a, const struct sim_setup *s, const s
 	struct sim_cmc_opts co;
 	sim_cmc_opts_default(&co);
 	co.min_control = s->min_control;
+	co.fatigue[0] = pp->fatigue[0];
+	co.fatigue[1] = pp->fatigue[1];
 	struct progress pr = {a->pfd, -1};
 	if (a->pfd >= 0)
 		signal(SIGPIPE, SIG_IGN); /* a closed progress pipe ends the run with EPIPE, not a signal */
@@ -850,6 +854,8 @@ static int simulate_mission(const struct run_args *a, const struct sim_setup *s,
 	pp->version = plan.version;
 	struct sim_mission_opts mo;
 	sim_mission_opts_default(&mo);
+	mo.cmc.fatigue[0] = pp->fatigue[0];
+	mo.cmc.fatigue[1] = pp->fatigue[1];
 	struct progress pr = {a->pfd, -1};
 	if (a->pfd >= 0)
 		signal(SIGPIPE, SIG_IGN);

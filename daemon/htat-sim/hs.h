@@ -58,5 +58,7 @@ int hs_cmd_frames(int argc, char **argv);
 /* cmd_fatigue.c */
 int hs_cmd_fatigue_protocol(int argc, char **argv);
 int hs_cmd_calibrate_fatigue(int argc, char **argv);
+int hs_cmd_fatigue_bench(int argc, char **argv);
+int hs_cmd_calibrate_day(int argc, char **argv);
 
 #endif

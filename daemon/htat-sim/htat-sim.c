@@ -699,6 +699,8 @@ static const struct {
 	{"frames", hs_cmd_frames, "derive models/frames/: the activities drawn for htatd's animation"},
 	{"fatigue-protocol", hs_cmd_fatigue_protocol, "the fatigue calibration protocol (7 s work, 3 s rest)"},
 	{"calibrate-fatigue", hs_cmd_calibrate_fatigue, "fit F, R, r to a measured %MVC series"},
+	{"fatigue-bench", hs_cmd_fatigue_bench, "the fatigue model alone: one muscle through a protocol"},
+	{"calibrate-day", hs_cmd_calibrate_day, "fit 3cc-day's constants; prints models/fatigue_models.json"},
 };
 
 static void main_help(FILE *f)

@@ -234,6 +234,20 @@ static json_t *options_levels(struct htd_models *m)
 	return levels;
 }
 
+/* fatigue_models[]: the setup's "fatigue_model" choices, the default first. */
+static json_t *options_fatigue_models(void)
+{
+	static const char *const label[SIM_NFATIGUE_MODELS] = {
+	    "3CC day model: calibrated for hours at low load (default)",
+	    "3CC, HTAT Table 1 as published (fitted to 10-90 % MVC)"};
+	json_t *a = json_array();
+	for (int i = 0; i < SIM_NFATIGUE_MODELS; i++)
+		json_array_append_new(a, json_pack("{s:s, s:s, s:b}", "id",
+						   sim_fatigue_model_name((enum sim_fatigue_model)i), "label", label[i],
+						   "default", i == SIM_FATIGUE_MODEL_DAY));
+	return a;
+}
+
 static json_t *options_presets(struct htd_models *m)
 {
 	json_t *presets = json_array();
@@ -296,6 +310,14 @@ static json_t *options_fields(struct htd_models *m, json_t *sexes, json_t *acts,
 		"initial fatigue: none, mild, moderate, severe = 100, 83, 67, 50 % of baseline strength",
 		"label", "type", "string", "max_length", SIM_LABEL_LEN - 1, "default", "", "description",
 		"free text shown in lists and exports");
+	json_t *fm_ids = json_array();
+	for (int i = 0; i < SIM_NFATIGUE_MODELS; i++)
+		json_array_append_new(fm_ids, json_string(sim_fatigue_model_name((enum sim_fatigue_model)i)));
+	json_object_set_new(fields, "fatigue_model",
+			    json_pack("{s:s, s:o, s:s, s:s}", "type", "enum", "values", fm_ids, "default",
+				      sim_fatigue_model_name(SIM_FATIGUE_MODEL_DAY), "description",
+				      "the muscle fatigue model: 3cc-day (calibrated for hours at low load) or "
+				      "3cc-table1 (HTAT Table 1 as published); docs/validation.md"));
 	json_object_set_new(fields, "stature_m",
 			    json_pack("{s:s, s:s, s:f, s:f, s:s}", "type", "number", "unit", "m", "min",
 				      fmin(lo[0][0], lo[1][0]), "max", fmax(lo[0][1], lo[1][1]), "description",
@@ -355,8 +377,8 @@ json_t *htd_models_options(struct htd_models *m)
 	json_t *thresholds = json_pack("{s:f, s:f, s:f, s:f}", "reserve_fraction_max", SIM_METRIC_RESERVE_FRACTION_MAX,
 				       "tracking_rms_max_deg", SIM_METRIC_TRACKING_RMS_MAX_DEG, "passive_fraction_max",
 				       SIM_METRIC_PASSIVE_FRACTION_MAX, "effort_mean_max", SIM_METRIC_EFFORT_MEAN_MAX);
-	return json_pack("{s:o, s:o, s:o, s:o, s:o, s:o, s:o, s:o, s:{s:i, s:i}}", "sexes", sexes, "activities", acts,
-			 "fatigue_levels", levels, "hbe_presets", presets, "fields", fields, "metrics",
+	return json_pack("{s:o, s:o, s:o, s:o, s:o, s:o, s:o, s:o, s:o, s:{s:i, s:i}}", "sexes", sexes, "activities",
+			 acts, "fatigue_levels", levels, "fatigue_models", options_fatigue_models(), "hbe_presets", presets, "fields", fields, "metrics",
 			 options_metrics(), "timeline", options_timeline(), "thresholds", thresholds, "limits",
 			 "batch_max", 10000, "body_max_bytes", 1 << 20);
 }

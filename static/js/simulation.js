@@ -179,6 +179,13 @@ function buildForm() {
   if (ff && ff.default) $('sim-fatigue').value = ff.default;
   $('hint-fatigue').textContent = desc('fatigue');
 
+  // The fatigue model: the options' list, the default first and selected.
+  const models = OPT.fatigue_models || [];
+  fillSelect($('sim-fatigue-model'), models.map((m) => [m.id, m.label]));
+  const dm = models.find((m) => m.default);
+  if (dm) $('sim-fatigue-model').value = dm.id;
+  $('hint-fatigue-model').textContent = desc('fatigue_model');
+
   const fl = F.label;
   if (fl && fl.max_length) $('sim-label').maxLength = fl.max_length;
   $('hint-label').textContent = desc('label');
@@ -355,6 +362,7 @@ function readSetup({ expandPreset = false } = {}) {
     activity: $('sim-activity').value,
     fatigue: $('sim-fatigue').value,
   };
+  if ($('sim-fatigue-model').value) setup.fatigue_model = $('sim-fatigue-model').value;
   const sp = num($('sim-strength'));
   if ($('sim-strength').value.trim() !== '') setup.strength_percentile = sp;
   if ($('hbe-mode-preset').checked && !expandPreset) {
@@ -400,6 +408,7 @@ function fieldTarget(field, sweepRows) {
   if (f === 'sex') return ['err-sex', ['sim-sex']];
   if (f === 'activity') return ['err-activity', ['sim-activity']];
   if (f === 'fatigue') return ['err-fatigue', ['sim-fatigue']];
+  if (f === 'fatigue_model') return ['err-fatigue-model', ['sim-fatigue-model']];
   if (f === 'strength_percentile') return ['err-strength', ['sim-strength']];
   if (f === 'label') return ['err-label', ['sim-label']];
   if (f === 'hbe.preset') return ['err-hbe-preset', ['hbe-preset']];
@@ -524,6 +533,7 @@ function buildFormDefaults() {
   const fs = F.strength_percentile;
   $('sim-strength').value = String(fs && fs.default !== undefined ? fs.default : 50);
   if (F.fatigue && F.fatigue.default) $('sim-fatigue').value = F.fatigue.default;
+  if (F.fatigue_model && F.fatigue_model.default) $('sim-fatigue-model').value = F.fatigue_model.default;
   for (const k of [1, 2]) { $(`sweep-param-${k}`).value = ''; fillSweepValues(k); }
   syncSweepRows();
   showPreset();
@@ -895,6 +905,7 @@ function setupList(r) {
     ...(s.mission ? [['Mission', api.missionSummary(s.mission)]] : []),
     ['Strength', `P${fmt(s.strength_percentile, 0)}`],
     ['Fatigue', fat ? `${s.fatigue} (${Math.round(fat.strength_fraction * 100)} % strength)` : s.fatigue],
+    ['Fatigue model', s.fatigue_model || '3cc-table1'],
     ['Created', api.fmtTime(r.created_at)],
     ['Started', api.fmtTime(r.started_at)],
   ];

@@ -84,6 +84,10 @@ test('the form is built from GET /api/v1/options, every control labelled', async
   assert.deepEqual(await values('#sim-sex'), options.sexes.map((s) => s.id));
   assert.deepEqual(await values('#sim-activity'), options.activities.map((a) => a.id));
   assert.deepEqual(await values('#sim-fatigue'), options.fatigue_levels.map((f) => f.id));
+  // The fatigue models, the default (3cc-day) selected.
+  assert.deepEqual(await values('#sim-fatigue-model'), options.fatigue_models.map((m) => m.id));
+  assert.equal(await page.inputValue('#sim-fatigue-model'), options.fatigue_models.find((m) => m.default).id);
+  assert.equal(options.fields.fatigue_model.default, '3cc-day');
   assert.deepEqual(await values('#hbe-preset'), options.hbe_presets.map((p) => p.id));
   // Ranges from options.fields: mass in kg, the centre of mass in cm.
   const f = options.fields;
@@ -139,6 +143,7 @@ test('a run from the form goes queued -> running -> done, live', async () => {
   // the stored setup names the preset and carries its mass properties
   const preset = (await api(htatd.url, '/api/v1/options')).json.hbe_presets.find((p) => p.id === 'ach-pvs14');
   assert.equal(run.setup.hbe.preset, 'ach-pvs14');
+  assert.equal(run.setup.fatigue_model, '3cc-day');
   assert.equal(run.setup.hbe.mass_kg, preset.mass_kg);
   assert.deepEqual(run.setup.hbe.com_m, preset.com_m);
   assert.equal(await page.getAttribute(`${row} .col-started time`, 'datetime'), run.started_at);

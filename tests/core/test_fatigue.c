@@ -1,6 +1,6 @@
 /*
  * test_fatigue.c -- unit tests of core/fatigue.c: the three-compartment
- * fatigue model (DESIGN.md §3.3), HTAT's calibration protocol, the %MVC
+ * fatigue model (docs/design.md §3.3), HTAT's calibration protocol, the %MVC
  * reader and the fit of F, R, r.
  *
  * The oracles are independent of the code under test: a classical RK4 of
@@ -162,7 +162,7 @@ static void test_defaults(void **state)
 	assert_true(e.rest_at == 0.02 && f.rest_at == 0.02);
 }
 
-/* The derivatives are DESIGN.md §3.3's equations, written out here again;
+/* The derivatives are docs/design.md §3.3's equations, written out here again;
  * the three compartments' rates sum to zero.  Exact up to rounding (1e-15
  * for rates below 10 s^-1). */
 static void test_deriv_equations(void **state)
@@ -441,13 +441,13 @@ static void test_protocol_flexor(void **state)
 	NEAR(last, 0.50, 0.03);
 }
 
-/* Extensors: with Table 1's parameters the model of DESIGN.md §3.3 ends at
+/* Extensors: with Table 1's parameters the model of docs/design.md §3.3 ends at
  * 0.5397 (test_protocol_vs_rk4 confirms it independently; so do the
  * original 3CC controller and residual capacity 1 - M_F).  The periodic
  * steady state bounds it: with M_R ~ 0, M_F/M_A -> 7F / (R (7 + 3r)) = 0.886,
  * i.e. M_A -> 0.530, so no implementation of this model with these
  * parameters reaches the issue's 0.50 +- 0.03; it is "near 50 %" as
- * DESIGN.md words it.  Decision (README): the model and Table 1 stay as
+ * docs/design.md words it.  Decision (docs/method.md): the model and Table 1 stay as
  * published; this test pins the figure to the independent RK4 reference and
  * bounds it within 0.05 of 50 %. */
 #define EXTENSOR_FINAL 0.539657184109 /* RK4 at 1 ms, independently of fatigue.c */

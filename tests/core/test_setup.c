@@ -224,6 +224,43 @@ static void test_min_control(void **state)
 	}
 }
 
+/* "fatigue_model": 3cc-day by default, 3cc-table1 on request, always in
+ * the canonical text (so a stored setup says which model its run used),
+ * anything else refused naming the field. */
+static void test_fatigue_model(void **state)
+{
+	(void)state;
+	struct sim_setup s, b;
+	char field[SIM_NAME_LEN], err[SIM_ERR_LEN];
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"stand\"}", &s, NULL, NULL), 0);
+	assert_int_equal(s.fatigue_model, SIM_FATIGUE_MODEL_DAY);
+	char *t = sim_setup_to_json(&s);
+	assert_non_null(strstr(t, "\"fatigue_model\":\"3cc-day\""));
+	free(t);
+	assert_int_equal(parse("{\"sex\": \"male\", \"activity\": \"stand\", \"fatigue_model\": \"3cc-table1\"}", &s,
+			       NULL, NULL),
+			 0);
+	assert_int_equal(s.fatigue_model, SIM_FATIGUE_MODEL_TABLE1);
+	t = sim_setup_to_json(&s);
+	assert_non_null(strstr(t, "\"fatigue_model\":\"3cc-table1\""));
+	assert_int_equal(parse(t, &b, NULL, NULL), 0);
+	assert_int_equal(b.fatigue_model, SIM_FATIGUE_MODEL_TABLE1);
+	free(t);
+	const char *bad[] = {"\"3cc\"", "\"3CC-DAY\"", "1", "null", "[\"3cc-day\"]"};
+	for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+		char j[160];
+		snprintf(j, sizeof j, "{\"sex\": \"male\", \"activity\": \"walk\", \"fatigue_model\": %s}", bad[i]);
+		assert_int_equal(parse(j, &s, field, err), SIM_EINVAL);
+		assert_string_equal(field, "fatigue_model");
+		assert_non_null(strstr(err, "3cc-table1"));
+	}
+	enum sim_fatigue_model m;
+	for (int i = 0; i < SIM_NFATIGUE_MODELS; i++) {
+		assert_int_equal(sim_fatigue_model_parse(sim_fatigue_model_name((enum sim_fatigue_model)i), &m), 0);
+		assert_int_equal((int)m, i);
+	}
+}
+
 static void test_hash64_reference_values(void **state)
 {
 	(void)state;
@@ -372,6 +409,7 @@ int main(void)
 		cmocka_unit_test(test_bad_setups_name_the_field),
 		cmocka_unit_test(test_canonical_round_trip),
 		cmocka_unit_test(test_min_control),
+		cmocka_unit_test(test_fatigue_model),
 		cmocka_unit_test(test_hash64_reference_values),
 		cmocka_unit_test(test_mission),
 		cmocka_unit_test(test_mission_custom),

@@ -221,6 +221,12 @@ static void test_presolver_false_infeasible(void **state)
 	printf("# the mission's state at 6909 s: extension %.4f, flexion %.4f of fresh\n", fe, ff);
 	assert_true(fe > 0.080 && fe < 0.092); /* rows at 6875 and 6948 s: 0.0876, 0.0843 */
 	assert_true(ff > 0.36 && ff < 0.38);   /* 0.3750, 0.3676 */
+	/* muscles with nothing left cannot hold the neutral posture: strength
+	 * 0 in both directions, not an error (a mission runs on) */
+	double none[72] = {0};
+	struct sim_strength z = {1, 1, 0, 0};
+	assert_int_equal(sim_strength_eval_muscles(c, 1, 1, none, &z, err), 0);
+	assert_true(z.extension_Nm == 0 && z.flexion_Nm == 0);
 	sim_strength_free(c);
 	sim_prepared_close(&pp);
 }

@@ -42,7 +42,7 @@ awk 'BEGIN {
 	}
 }' >"$T/nod.sto"
 for f in none severe; do
-	printf '{"sex": "male", "activity": "walk", "fatigue": "%s"}' $f >"$T/$f.json"
+	printf '{"sex": "male", "activity": "walk", "fatigue": "%s", "fatigue_model": "3cc-table1"}' $f >"$T/$f.json"
 	if ! "$SIM" run --setup "$T/$f.json" --model "$T/raw.json" --activity-file "$T/nod.sto" --out "$T/$f" \
 		>"$T/$f.log" 2>&1; then
 		notok "the $f run: $(head -c 300 "$T/$f.log")"
