@@ -74,10 +74,10 @@ endif
 CORE_SRC   := core/sim_err.c core/fileio.c core/population.c core/muscle.c core/model.c core/osim.c core/osim_write.c core/hbe.c \
               core/strength.c core/setup.c core/fatigue.c core/scale.c core/frames.c \
               core/prepare.c core/sto.c core/activity.c core/activity_check.c core/qp.c core/cmc.c core/metric.c core/effort.c \
-              core/mission.c
+              core/mission.c core/envelope.c
 CORE_CXX   := core/mbs.cpp
 CORE_CONTRACT := core/sim_err.c core/fileio.c core/population.c core/hbe.c core/setup.c core/frames.c core/metric.c \
-                 core/sto.c core/activity_check.c
+                 core/sto.c core/activity_check.c core/envelope.c
 SIM_SRC    := $(sort $(wildcard daemon/htat-sim/*.c))
 
 # htatd: its layers and the API; everything but main() goes into

@@ -199,6 +199,10 @@ int api_sweeps_post(struct api_req *r);
 int api_sweep_get(struct api_req *r);
 int api_populations_post(struct api_req *r);
 int api_population_get(struct api_req *r);
+/* api_envelope.c */
+int api_envelopes_post(struct api_req *r);
+int api_envelope_get(struct api_req *r);
+int api_envelope_csv(struct api_req *r);
 /* api_sims.c, for api_population.c */
 int api_post_prelude(struct api_req *r, json_t **body, const char **key, char bh[17], int *rv);
 int api_parse_priority(struct api_req *r, json_t *body, int *prio, int *rv);

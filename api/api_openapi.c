@@ -25,7 +25,7 @@
 #include "sim.h"
 
 /* What a request body is. */
-enum body_kind { B_NONE, B_SETUP_OR_BATCH, B_SWEEP, B_STO };
+enum body_kind { B_NONE, B_SETUP_OR_BATCH, B_SWEEP, B_STO, B_ENVELOPE };
 
 /* A response: status, content type ("" = none), schema ($ref name or NULL). */
 struct resp {
@@ -105,6 +105,19 @@ static const struct op_doc ops[] = {
 	 "A population: its people, counts by state, and per metric the mean, SD and P5/25/50/75/95 over its done "
 	 "runs; over=METRIC:VALUE the fraction above a threshold",
 	 "over", B_NONE, {{200, J, NULL, "the population"}, {304, "", NULL, "not modified"}}, "400,404"},
+	{"POST", "/api/v1/envelopes", "postEnvelope",
+	 "An HBE guidance envelope: per person of a population and HBE centre-of-mass position, the largest HBE mass "
+	 "within a limit on a key metric (a search over mass whose runs are ordinary runs of one batch), and per "
+	 "position the mass a share of the people stays within, with a 95 % distribution-free interval",
+	 "", B_ENVELOPE, {{201, J, "EnvelopeCreated", "created"}, {200, J, "EnvelopeCreated", "an idempotent replay"}},
+	 "400,413,415,422,429,503"},
+	{"GET", "/api/v1/envelopes/{id}", "getEnvelope",
+	 "An envelope: its request, progress, per CoM position the mass limit per coverage with its interval, per "
+	 "person the limits, the runs' counts",
+	 "", B_NONE, {{200, J, "Envelope", "the envelope"}, {304, "", NULL, "not modified"}}, "400,404"},
+	{"GET", "/api/v1/envelopes/{id}/envelope.csv", "getEnvelopeCsv",
+	 "The envelope's table: one row per CoM position and coverage", "", B_NONE,
+	 {{200, "text/csv; charset=utf-8", NULL, "the table"}}, "400,404"},
 	{"GET", "/api/v1/export.csv", "exportCsv", "One row per run: setup, times, metrics", "ids,batch", B_NONE,
 	 {{200, "text/csv; charset=utf-8", NULL, "the export"}}, "400,404"},
 	{"GET", "/api/v1/export.xlsx", "exportXlsx", "A Summary sheet and a sheet per done run's series", "ids,batch",
@@ -372,6 +385,84 @@ static json_t *nullable(const char *type)
 	return json_pack("{s:[ss]}", "type", type, "null");
 }
 
+/* The envelope's request, its 201 and GET's reply (api_envelope.c). */
+static void envelope_schemas(json_t *s)
+{
+	json_t *metrics = json_array();
+	for (int i = 0; i < sim_metric_count(); i++) {
+		const struct sim_metric *m = sim_metric_at(i);
+		if (m->key && !m->mission && m->type != SIM_METRIC_STRING)
+			json_array_append_new(metrics, json_string(m->name));
+	}
+	json_t *req = json_loads(
+	    "{\"type\": \"object\", \"additionalProperties\": false, "
+	    "\"required\": [\"base\", \"population\", \"com\", \"mass_kg\", \"limit\"], \"properties\": {"
+	    "\"base\": {\"type\": \"object\", \"description\": \"a setup without sex, hbe, mission or label\"},"
+	    "\"population\": {\"type\": \"object\", \"additionalProperties\": false, \"properties\": {"
+	    "  \"sexes\": {\"type\": \"array\", \"items\": {\"enum\": [\"female\", \"male\"]}, \"minItems\": 1, \"maxItems\": 2},"
+	    "  \"n\": {\"type\": \"integer\", \"minimum\": 1, \"maximum\": 2000, \"description\": \"people in all, split evenly over the sexes\"},"
+	    "  \"seed\": {\"type\": \"integer\", \"minimum\": 0},"
+	    "  \"sample\": {\"type\": \"array\", \"items\": {\"enum\": [\"stature_m\", \"body_mass_kg\", \"strength_percentile\"]}},"
+	    "  \"same_people_as\": {\"type\": \"integer\", \"minimum\": 1, \"description\": \"another envelope's id\"}}},"
+	    "\"com\": {\"type\": \"object\", \"additionalProperties\": false, \"required\": [\"axis\", \"values_m\"], \"properties\": {"
+	    "  \"axis\": {\"enum\": [\"x\", \"y\", \"z\"]},"
+	    "  \"values_m\": {\"type\": \"array\", \"items\": {\"type\": \"number\"}, \"minItems\": 1, \"maxItems\": 32},"
+	    "  \"x_m\": {\"type\": \"number\"}, \"y_m\": {\"type\": \"number\"}, \"z_m\": {\"type\": \"number\"}}},"
+	    "\"mass_kg\": {\"type\": \"object\", \"additionalProperties\": false, \"required\": [\"min\", \"max\"], \"properties\": {"
+	    "  \"min\": {\"type\": \"number\", \"minimum\": 0}, \"max\": {\"type\": \"number\"}}},"
+	    "\"tolerance_kg\": {\"type\": \"number\", \"minimum\": 0.001, \"default\": 0.05},"
+	    "\"search\": {\"enum\": [\"interpolate\", \"bisect\"], \"default\": \"interpolate\"},"
+	    "\"limit\": {\"type\": \"object\", \"additionalProperties\": false, \"required\": [\"metric\"], \"properties\": {"
+	    "  \"metric\": {\"type\": \"string\"}, \"max\": {\"type\": \"number\"}, \"min\": {\"type\": \"number\"}}},"
+	    "\"coverage\": {\"type\": \"array\", \"items\": {\"type\": \"number\", \"exclusiveMinimum\": 0, \"exclusiveMaximum\": 1},"
+	    "  \"minItems\": 1, \"maxItems\": 9},"
+	    "\"label\": {\"type\": \"string\", \"maxLength\": 100},"
+	    "\"priority\": {\"type\": \"integer\", \"minimum\": 0, \"maximum\": 9}}}",
+	    0, NULL);
+	json_object_set_new(json_object_get(json_object_get(json_object_get(json_object_get(req, "properties"), "limit"),
+							  "properties"), "metric"),
+			    "enum", metrics);
+	json_object_set_new(s, "EnvelopeRequest", req);
+	json_object_set_new(
+	    s, "EnvelopeCreated",
+	    json_loads("{\"type\": \"object\", \"required\": [\"id\", \"batch_id\", \"cells\", \"count\", \"max_runs\"], "
+		       "\"properties\": {\"id\": {\"type\": \"integer\"}, \"batch_id\": {\"type\": \"integer\"}, "
+		       "\"cells\": {\"type\": \"integer\"}, \"count\": {\"type\": \"integer\"}, "
+		       "\"max_runs\": {\"type\": \"integer\"}}}",
+		       0, NULL));
+	json_object_set_new(
+	    s, "Envelope",
+	    json_loads(
+		"{\"type\": \"object\", \"required\": [\"id\", \"state\", \"progress\", \"request\", \"cells\", \"runs\", "
+		"\"com\", \"people\"], \"properties\": {"
+		"\"id\": {\"type\": \"integer\"}, \"batch_id\": {\"type\": [\"integer\", \"null\"]},"
+		"\"state\": {\"enum\": [\"running\", \"done\"]}, \"progress\": {\"type\": \"number\", \"minimum\": 0, \"maximum\": 1},"
+		"\"created_at\": {\"type\": \"string\"}, \"finished_at\": {\"type\": [\"string\", \"null\"]},"
+		"\"request\": {\"type\": \"object\"}, \"method\": {\"type\": \"object\"},"
+		"\"cells\": {\"type\": \"object\", \"additionalProperties\": {\"type\": \"integer\"}},"
+		"\"runs\": {\"type\": \"object\", \"additionalProperties\": {\"type\": \"number\"}},"
+		"\"com\": {\"type\": \"array\", \"items\": {\"type\": \"object\", "
+		"  \"required\": [\"index\", \"value_m\", \"com_m\", \"n\", \"complete\", \"limits\"], \"properties\": {"
+		"  \"index\": {\"type\": \"integer\"}, \"value_m\": {\"type\": \"number\"},"
+		"  \"com_m\": {\"type\": \"array\", \"items\": {\"type\": \"number\"}}, \"n\": {\"type\": \"integer\"},"
+		"  \"below_min\": {\"type\": \"integer\"}, \"at_least_max\": {\"type\": \"integer\"}, \"complete\": {\"type\": \"boolean\"},"
+		"  \"limits\": {\"type\": \"array\", \"items\": {\"type\": \"object\", \"required\": [\"coverage\", \"mass_kg\", "
+		"    \"ci_low_kg\", \"ci_high_kg\", \"ci_level\"], \"properties\": {"
+		"    \"coverage\": {\"type\": \"number\"}, \"mass_kg\": {\"type\": [\"number\", \"null\"]},"
+		"    \"bound\": {\"enum\": [\"\", \"below_min\", \"at_least_max\", \"no_people\"]}, \"rank\": {\"type\": \"integer\"},"
+		"    \"ci_low_kg\": {\"type\": [\"number\", \"null\"]}, \"ci_high_kg\": {\"type\": [\"number\", \"null\"]},"
+		"    \"ci_ranks\": {\"type\": \"array\", \"items\": {\"type\": \"integer\"}}, \"ci_level\": {\"type\": \"number\"}}}}}}},"
+		"\"people\": {\"type\": \"array\", \"items\": {\"type\": \"object\", \"required\": [\"index\", \"sex\", \"limits\"], "
+		"  \"properties\": {\"index\": {\"type\": \"integer\"}, \"sex\": {\"enum\": [\"female\", \"male\"]},"
+		"  \"limits\": {\"type\": \"array\", \"items\": {\"type\": \"object\", \"required\": [\"state\", \"outcome\", \"mass_kg\"], "
+		"    \"properties\": {\"state\": {\"enum\": [\"searching\", \"done\", \"failed\", \"canceled\"]},"
+		"    \"outcome\": {\"enum\": [\"\", \"bracketed\", \"below_min\", \"at_least_max\"]},"
+		"    \"mass_kg\": {\"type\": [\"number\", \"null\"]}, \"lo_kg\": {\"type\": [\"number\", \"null\"]},"
+		"    \"hi_kg\": {\"type\": [\"number\", \"null\"]}, \"runs\": {\"type\": \"integer\"},"
+		"    \"pending\": {\"type\": \"integer\"}, \"non_monotone\": {\"type\": \"boolean\"}}}}}}}}}",
+		0, NULL));
+}
+
 static json_t *schemas(const json_t *options)
 {
 	json_t *s = json_object();
@@ -446,6 +537,7 @@ static json_t *schemas(const json_t *options)
 	              "type", "number", "integer", "string", "required", "name", "unit", "label", "values", "required",
 	              "id", "rows", "columns"));
 	json_object_set_new(s, "Options", options_schema());
+	envelope_schemas(s);
 	json_object_set_new(s, "Health",
 	                    json_pack("{s:s, s:{s:{s:s, s:[ss]}, s:{s:s}, s:{s:s}}, s:[sss]}", "type", "object",
 	                              "properties", "status", "type", "string", "enum", "ok", "draining", "version",
@@ -479,7 +571,7 @@ static const char *status_text(int st)
 	case 400: return "the request is malformed or names a bad value (errors[].field says which)";
 	case 401: return "a token is required (Authorization: Bearer TOKEN)";
 	case 403: return "the token's role does not allow this, or the run is another token's";
-	case 404: return "no such run, batch, activity or file";
+	case 404: return "no such run, batch, envelope, activity or file";
 	case 405: return "the path exists with other methods (see Allow)";
 	case 409: return "the run is not in a state that allows this";
 	case 413: return "the body is larger than 1 MiB";
@@ -563,7 +655,11 @@ static json_t *operation(const struct op_doc *d)
 		json_object_set_new(op, "requestBody",
 		                    json_pack("{s:b, s:{s:{s:o}}}", "required", 1, "content", J, "schema",
 		                              ref("SweepRequest")));
-	if (d->body == B_SETUP_OR_BATCH || d->body == B_SWEEP)
+	else if (d->body == B_ENVELOPE)
+		json_object_set_new(op, "requestBody",
+		                    json_pack("{s:b, s:{s:{s:o}}}", "required", 1, "content", J, "schema",
+		                              ref("EnvelopeRequest")));
+	if (d->body == B_SETUP_OR_BATCH || d->body == B_SWEEP || d->body == B_ENVELOPE)
 		json_array_append_new(json_object_get(op, "parameters") ? json_object_get(op, "parameters")
 		                                                         : (json_object_set_new(op, "parameters", json_array()),
 		                                                            json_object_get(op, "parameters")),

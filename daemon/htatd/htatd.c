@@ -311,6 +311,7 @@ static int start_executor(struct htd_state *st)
 		base_mkdir_p(st->runs_dir, 0750);
 	}
 	htd_reattach(st);
+	htd_envelope_recover(st);
 	return 0;
 }
 

@@ -149,6 +149,8 @@ struct htd_state {
 	struct htd_backup backup;   /* the newest online backup */
 	struct htd_frames_job *fjobs; /* frames of custom activities being computed (htd_activity.c) */
 	int nfjobs;
+	int64_t *env_ended;         /* runs ended since the last envelope step (htd_envelope.c) */
+	int nenv_ended, cap_env_ended;
 };
 
 /* The API's hooks into st (models, cancel, metrics, health). */
@@ -254,5 +256,19 @@ json_t *htd_activity_frames(struct htd_state *st, const char *name, const char *
 void htd_activity_poll(struct htd_state *st);
 /* Kill and forget the frames children (htatd exits). */
 void htd_activity_close(struct htd_state *st);
+
+/* ------------------------------------------------------------------------ */
+/* htd_envelope.c -- the envelope scheduler (issue 22)                       */
+/* ------------------------------------------------------------------------ */
+
+/* A run has ended (done, failed or canceled): note it for the next step. */
+void htd_envelope_ended(struct htd_state *st, int64_t run_id);
+/* Once per turn of the loop: for the noted runs that are an envelope's,
+ * queue their cells' next probes (one transaction) and mark envelopes
+ * without runs under way done. */
+void htd_envelope_step(struct htd_state *st);
+/* At start-up: decide every cell of every running envelope again and queue
+ * what is missing. */
+void htd_envelope_recover(struct htd_state *st);
 
 #endif

@@ -354,8 +354,10 @@ static void end_run(struct htd_state *st, int idx, struct ex_outcome *o)
 	if (rc != 0) {
 		base_log_error("run %" PRId64 ": cannot record its end (%s): %s", l->id, state, err);
 		unrecorded(st, l->id);
-	} else if (strcmp(state, "queued") != 0)
+	} else if (strcmp(state, "queued") != 0) {
 		api_observe_run(st->api, state, base_mono_s() - l->started);
+		htd_envelope_ended(st, l->id);
+	}
 	ex_outcome_clear(o);
 	if (!st->cfg.keep_run_dirs && rc == 0)
 		base_remove_dir(l->dir);
@@ -502,6 +504,7 @@ void htd_loop(struct htd_state *st)
 		htd_backup_step(st);
 		htd_activity_poll(st);
 		retry_unrecorded(st);
+		htd_envelope_step(st);
 		st->wake_scheduler = 1; /* cheap: one indexed query when there is room */
 	}
 	free(fds);
@@ -518,6 +521,7 @@ void htd_state_close(struct htd_state *st)
 	ex_free(st->ex);
 	free(st->live);
 	free(st->unrecorded);
+	free(st->env_ended);
 	q_backup_free(st->backup.b);
 	if (st->token)
 		explicit_bzero(st->token, strlen(st->token));

@@ -356,4 +356,49 @@ int q_activity_frames_get(struct q_db *q, int64_t id, const char *version, const
 int q_activity_frames_set(struct q_db *q, int64_t id, const char *version, const char *sex, const char *state,
 			  const char *frames, const char *error, char *err);
 
+/* ------------------------------------------------------------------------ */
+/* q_envelope.c -- HBE guidance envelopes (schema/007_envelopes.sql)         */
+/* ------------------------------------------------------------------------ */
+
+/* One run of an envelope: the (person, CoM) cell it probes and the mass. */
+struct q_env_run {
+	int64_t run_id;
+	int person, com; /* indexes into the spec's people and com.values_m */
+	double mass_kg;
+};
+
+/* One run of an envelope as it stands: its cell, mass, state and, done,
+ * the limit's metric from its summary (NaN when not done or absent). */
+struct q_env_probe {
+	int64_t run_id;
+	int person, com;
+	double mass_kg;
+	enum q_state state;
+	double value;
+};
+
+/* A new envelope (state running) with spec (the resolved request) and its
+ * batch (kind "batch", spec {"envelope": id}): 0, *id and *batch.  Call
+ * inside a transaction with the runs' q_submit and q_envelope_runs_add. */
+int q_envelope_new(struct q_db *q, json_t *spec, int64_t now_ms, int64_t *id, int64_t *batch, char *err);
+/* Record which cell and mass n submitted runs probe. */
+int q_envelope_runs_add(struct q_db *q, int64_t envelope, const struct q_env_run *rows, int n, char *err);
+/* {"id", "batch_id", "state" ("running", "done"), "created_at",
+ * "finished_at" (or null), "spec"}.  Q_ENOTFOUND. */
+int q_envelope_get(struct q_db *q, int64_t id, json_t **env, char *err);
+/* The envelope and cell of a run: 1 with them, 0 when the run is not an
+ * envelope's, Q_E*. */
+int q_envelope_of_run(struct q_db *q, int64_t run_id, int64_t *envelope, int *person, int *com, char *err);
+/* The runs of one cell (person >= 0) or of every cell (person < 0), in
+ * cell order and, within a cell, in the order they were queued, with the
+ * value of metric (a key of summary.json): a heap array of *n (free()). */
+int q_envelope_probes(struct q_db *q, int64_t envelope, int person, int com, const char *metric,
+		      struct q_env_probe **out, int *n, char *err);
+/* How many of the envelope's runs are queued or running. */
+int q_envelope_pending(struct q_db *q, int64_t envelope, int64_t *n, char *err);
+/* Mark the envelope done (finished now) or running again. */
+int q_envelope_set_state(struct q_db *q, int64_t id, int done, int64_t now_ms, char *err);
+/* The ids of the envelopes still running (heap array of *n, free()). */
+int q_envelope_running(struct q_db *q, int64_t **ids, int *n, char *err);
+
 #endif
