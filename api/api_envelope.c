@@ -12,8 +12,8 @@
  * field), the people drawn (core's sampler, as POST /populations draws
  * them: n split evenly over the sexes, the i-th sex's people those of a
  * population of that sex with seed + i), the envelope stored with its
- * batch, and the first round of runs (every (person, CoM) cell at min and
- * max) queued as ordinary runs of that batch, in one transaction.  Later
+ * batch, and the first round of runs (every (person, CoM) cell at
+ * mass_kg.max) queued as ordinary runs of that batch, in one transaction.  Later
  * rounds are queued by htatd's envelope scheduler (daemon/htatd/
  * htd_envelope.c) as runs end; both decide with core/envelope.c.
  *
@@ -419,7 +419,7 @@ int api_envelopes_post(struct api_req *r)
 	}
 	json_object_set_new(e.spec, "priority", json_integer(prio));
 	json_object_set_new(e.spec, "submitted_by", json_string(r->who));
-	/* the first round: every cell at min and max, checked as any setup */
+	/* the first round (core/envelope.c): every cell at max, checked as any setup */
 	size_t people = json_array_size(e.people), cells = people * (size_t)e.ncom, n = 0;
 	struct sim_env_cell first;
 	sim_envelope_cell(&e.search, NULL, 0, &first);

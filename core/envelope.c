@@ -2,10 +2,12 @@
  * envelope.c -- the search over HBE mass of one (person, CoM) cell and the
  * coverage statistics of an envelope (see envelope.h).
  *
- * The search.  The first round probes min and max together.  Over the
- * limit at min: the cell's limit is below min.  Within at max: at least
- * max.  Otherwise [lo, hi] brackets the limit (lo within, hi over) and each
- * later round shrinks it until hi - lo <= tol:
+ * The search.  The first round probes max alone: within the limit at max,
+ * the cell's limit is at least max, one run (at the light end of an
+ * envelope most cells are).  Over at max, the second round probes min:
+ * over at min too, the limit is below min.  Otherwise [lo, hi] brackets
+ * the limit (lo within, hi over) and each later round shrinks it until
+ * hi - lo <= tol:
  *   - SIM_ENV_INTERPOLATE: the limit's estimate r by false position on the
  *     metric at lo and hi (the metrics are close to linear in mass at a
  *     fixed CoM), then one round probes the pair r -+ 0.49 tol; when the
@@ -137,7 +139,6 @@ void sim_envelope_cell(const struct sim_env_search *s, const struct sim_env_prob
 	c->lo_kg = c->hi_kg = NAN;
 	c->runs = n;
 	if (n == 0) {
-		c->next[c->nnext++] = s->min_kg;
 		c->next[c->nnext++] = s->max_kg;
 		return;
 	}

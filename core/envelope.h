@@ -81,7 +81,8 @@ struct sim_env_cell {
 };
 
 /* Decide a cell from its probes (n of them, in the order they were
- * queued; n = 0: a new cell, whose next[] are min and max). */
+ * queued; n = 0: a new cell, whose next[] is max alone; min is probed
+ * only once max is over the limit). */
 void sim_envelope_cell(const struct sim_env_search *s, const struct sim_env_probe *p, int n, struct sim_env_cell *out);
 
 /* The most runs one search can take (the size limits of a request). */

@@ -74,7 +74,8 @@ static void test_search_brackets(void **state)
 		check_bracket(k, curved, cbrt(100.0));
 		check_bracket(k, steep, 1.234);
 	}
-	/* a metric linear in mass: the straddling pair closes it in 4 runs */
+	/* a metric linear in mass: max, min, then the straddling pair closes
+	 * it: 4 runs */
 	struct sim_env_search s = {0, 5, 0.05, 0.3, 1, SIM_ENV_INTERPOLATE};
 	int runs;
 	search(&s, linear, &runs);
@@ -97,7 +98,7 @@ static void test_search_ends(void **state)
 	c = search(&s, under, &runs);
 	assert_int_equal(c.outcome, SIM_ENV_AT_LEAST_MAX);
 	assert_true(c.lo_kg == 5);
-	assert_int_equal(runs, 2);
+	assert_int_equal(runs, 1); /* within at max: min is never run */
 	/* a min limit: within means value >= limit (strength left falls with mass) */
 	struct sim_env_search m = {0, 5, 0.05, 0.8, 0, SIM_ENV_BISECT};
 	c = search(&m, falling, &runs);
@@ -137,9 +138,20 @@ static void test_failed_pending(void **state)
 	p[1].state = SIM_ENV_P_CANCELED;
 	sim_envelope_cell(&s, p, 2, &c);
 	assert_int_equal(c.state, SIM_ENV_CANCELED);
+	/* a new cell probes max alone; over at max, min next */
 	sim_envelope_cell(&s, NULL, 0, &c);
-	assert_int_equal(c.nnext, 2);
-	assert_true(c.next[0] == 0 && c.next[1] == 5);
+	assert_int_equal(c.nnext, 1);
+	assert_true(c.next[0] == 5);
+	struct sim_env_probe q[1] = {{5, SIM_ENV_P_DONE, 0.4}};
+	sim_envelope_cell(&s, q, 1, &c);
+	assert_int_equal(c.state, SIM_ENV_SEARCHING);
+	assert_int_equal(c.nnext, 1);
+	assert_true(c.next[0] == 0);
+	assert_true(c.hi_kg == 5 && isnan(c.lo_kg));
+	q[0].value = 0.2; /* within at max: done, at least max */
+	sim_envelope_cell(&s, q, 1, &c);
+	assert_int_equal(c.state, SIM_ENV_DONE);
+	assert_int_equal(c.outcome, SIM_ENV_AT_LEAST_MAX);
 }
 
 /* P(B <= k), B ~ Binomial(n, p), by direct summation. */
