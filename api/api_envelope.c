@@ -427,15 +427,17 @@ int api_envelopes_post(struct api_req *r)
 	struct q_env_run *er = base_xcalloc(cells * 2, sizeof *er);
 	char **canon = base_xcalloc(cells * 2, sizeof *canon), **labels = base_xcalloc(cells * 2, sizeof *labels);
 	char (*hash)[17] = base_xcalloc(cells * 2, sizeof *hash);
+	int bad = 0;
 	int maxatt = r->s->cfg.max_attempts > 0 ? r->s->cfg.max_attempts : 5;
-	for (size_t pi = 0; pi < people && rv == 0; pi++)
-		for (int ci = 0; ci < e.ncom && rv == 0; ci++)
-			for (int k = 0; k < first.nnext && rv == 0; k++) {
+	for (size_t pi = 0; pi < people && !bad; pi++)
+		for (int ci = 0; ci < e.ncom && !bad; ci++)
+			for (int k = 0; k < first.nnext && !bad; k++) {
 				json_t *setup = sim_envelope_setup(e.spec, (int)pi, ci, first.next[k]);
 				char field[128] = "", err[BASE_ERR_LEN] = "";
 				if (r->s->h.check(r->s->h.ud, setup, &canon[n], hash[n], field, sizeof field, err) != 0) {
 					char f[160];
 					map_field(field, first.next[k] == e.search.min_kg, ci, f, sizeof f);
+					bad = 1; /* api_problem answers 0 once the reply is queued */
 					rv = api_problem(r, 400, f, "%s: %s (person %zu, the run at %g kg)", f, err, pi + 1,
 							 first.next[k]);
 				} else {
@@ -446,7 +448,7 @@ int api_envelopes_post(struct api_req *r)
 				}
 				json_decref(setup);
 			}
-	if (rv != 0)
+	if (bad)
 		goto free_runs;
 	char err[BASE_ERR_LEN] = "";
 	int64_t id = 0, batch = 0, active = 0;
