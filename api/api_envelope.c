@@ -19,7 +19,9 @@
  *
  * GET /api/v1/envelopes/{id}: the request, progress, per CoM position the
  * mass limit per coverage with its interval, per person the limits, the
- * runs' counts.  GET .../envelope.csv: the per-CoM table.  Everything is
+ * runs' counts.  GET .../envelope.csv: the per-CoM table, which is also
+ * the sheet "Envelope" of export.xlsx?batch= the envelope's batch
+ * (api_envelope_table).  Everything is
  * derived from the runs as they stand when asked (q_envelope_probes).
  */
 #include <inttypes.h>
@@ -42,6 +44,7 @@
 #define ENV_MAX_COVERAGE 9    /* coverage values */
 #define ENV_CONF 0.95         /* the intervals' confidence */
 #define ENV_LABEL_MAX 100     /* bytes of label */
+#define ENV_MOMENT_NCM 134.0  /* the USAARL weight-moment threshold (N·cm, Madison et al. 2023) */
 
 static const char *const person_keys[] = {"stature_m", "body_mass_kg", "strength_percentile"};
 
@@ -583,7 +586,7 @@ static json_t *envelope_result(const json_t *spec, const struct q_env_probe *pr,
 	}
 	/* per CoM position: the limit per coverage with its interval */
 	json_t *coms = json_array();
-	double *L = base_xcalloc((size_t)npeople + 1, sizeof *L);
+	double *L = base_xcalloc((size_t)npeople + 1, sizeof *L), *M = base_xcalloc((size_t)np + 1, sizeof *M);
 	for (int ci = 0; ci < ncom; ci++) {
 		int n = 0, below = 0, above = 0, final = 0;
 		for (int pi = 0; pi < npeople; pi++) {
@@ -596,6 +599,16 @@ static json_t *envelope_result(const json_t *spec, const struct q_env_probe *pr,
 			above += c->outcome == SIM_ENV_AT_LEAST_MAX;
 		}
 		qsort(L, (size_t)n, sizeof *L, cmp_dbl);
+		/* the 134 N·cm line: the HBE's weight moment about C0-C1 is its
+		 * mass times a lever set by the CoM (and the person's head): the
+		 * median over this position's done runs of moment per kg */
+		int nm = 0;
+		for (int i = 0; i < np; i++)
+			if (pr[i].com == ci && pr[i].state == Q_DONE && pr[i].mass_kg > 0 && isfinite(pr[i].moment_Ncm))
+				M[nm++] = pr[i].moment_Ncm / pr[i].mass_kg;
+		qsort(M, (size_t)nm, sizeof *M, cmp_dbl);
+		double per_kg = nm == 0 ? NAN : nm % 2 ? M[nm / 2] : 0.5 * (M[nm / 2 - 1] + M[nm / 2]);
+		double line = per_kg > 0 ? ENV_MOMENT_NCM / per_kg : NAN;
 		double cm[3] = {json_number_value(json_object_get(com, "x_m")), json_number_value(json_object_get(com, "y_m")),
 				json_number_value(json_object_get(com, "z_m"))};
 		cm[axis[0] - 'x'] = json_number_value(json_array_get(vals, (size_t)ci));
@@ -620,9 +633,11 @@ static json_t *envelope_result(const json_t *spec, const struct q_env_probe *pr,
 		json_t *row = json_pack("{s:i, s:f, s:[fff], s:i, s:i, s:i, s:b, s:o}", "index", ci, "value_m",
 					cm[axis[0] - 'x'], "com_m", cm[0], cm[1], cm[2], "n", n, "below_min", below,
 					"at_least_max", above, "complete", final == npeople, "limits", lims);
+		json_object_set_new(row, "weight_moment_line_kg", kg(line));
 		json_array_append_new(coms, row);
 	}
 	free(L);
+	free(M);
 	/* per person: the limit at each CoM position */
 	json_t *prow = json_array();
 	for (int pi = 0; pi < npeople; pi++) {
@@ -649,7 +664,7 @@ static json_t *envelope_result(const json_t *spec, const struct q_env_probe *pr,
 				 (json_int_t)bystate[Q_CANCELED], "max", (json_int_t)((size_t)per * ncells), "grid_equivalent",
 				 grid * (double)ncells);
 	json_t *out = json_pack(
-	    "{s:s, s:f, s:{s:I, s:i, s:i, s:i, s:i, s:i}, s:o, s:o, s:o, s:{s:s, s:s, s:s}}", "state",
+	    "{s:s, s:f, s:{s:I, s:i, s:i, s:i, s:i, s:i}, s:o, s:o, s:o, s:{s:s, s:s, s:s, s:s}}", "state",
 	    nstate[SIM_ENV_SEARCHING] ? "running" : state, "progress",
 	    ncells ? (double)(ncells - (size_t)nstate[SIM_ENV_SEARCHING]) / (double)ncells : 1.0, "cells", "total",
 	    (json_int_t)ncells, "searching", nstate[SIM_ENV_SEARCHING], "done", nstate[SIM_ENV_DONE], "failed",
@@ -663,33 +678,97 @@ static json_t *envelope_result(const json_t *spec, const struct q_env_probe *pr,
 	    "interval",
 	    "distribution-free: order statistics [r, s] of the people's limits with P(r <= B < s) >= 0.95 for B ~ "
 	    "Binomial(n, 1 - coverage), each tail at most 2.5 %; null where n is too small (or the bound is below "
-	    "mass_kg.min)");
+	    "mass_kg.min)",
+	    "weight_moment_line_kg",
+	    "the HBE mass whose weight moment about C0-C1 in the neutral posture is 134 N*cm (the USAARL threshold) "
+	    "at the position: 134 over the median of the position's done runs' hbe_weight_moment_Ncm per kg; null "
+	    "before any run at a mass above 0 is done");
 	free(cells);
 	free(buf);
 	return out;
 }
 
-/* The envelope r->id with what it says now: 0 and *out, or replied. */
+/* The envelope id (its row, q_envelope_get's) and what it says now: 0,
+ * or Q_E* with err. */
+static int envelope_load(struct q_db *q, int64_t id, json_t **env, json_t **res, char *err)
+{
+	int rc = q_envelope_get(q, id, env, err);
+	if (rc != 0)
+		return rc;
+	json_t *spec = json_object_get(*env, "spec");
+	const char *metric = json_string_value(json_object_get(json_object_get(spec, "limit"), "metric"));
+	struct q_env_probe *pr = NULL;
+	int np = 0;
+	if ((rc = q_envelope_probes(q, id, -1, 0, metric ? metric : "", &pr, &np, err)) != 0) {
+		json_decref(*env);
+		*env = NULL;
+		return rc;
+	}
+	*res = envelope_result(spec, pr, np, json_string_value(json_object_get(*env, "state")));
+	free(pr);
+	return 0;
+}
+
+/* The envelope r->id with what it says now: 0, or replied. */
 static int envelope_now(struct api_req *r, json_t **env, json_t **res, int *rv)
 {
 	char err[BASE_ERR_LEN] = "";
-	int rc = q_envelope_get(r->s->q, r->id, env, err);
+	int rc = envelope_load(r->s->q, r->id, env, res, err);
 	if (rc != 0) {
 		*rv = rc == Q_ENOTFOUND ? api_problem(r, 404, NULL, "no such envelope %" PRId64, r->id)
 					: api_q_error(r, rc, err);
 		return -1;
 	}
-	json_t *spec = json_object_get(*env, "spec");
-	const char *metric = json_string_value(json_object_get(json_object_get(spec, "limit"), "metric"));
-	struct q_env_probe *pr = NULL;
-	int np = 0;
-	if ((rc = q_envelope_probes(r->s->q, r->id, -1, 0, metric ? metric : "", &pr, &np, err)) != 0) {
-		json_decref(*env);
-		*rv = api_q_error(r, rc, err);
-		return -1;
+	return 0;
+}
+
+/* The columns of the per-CoM table (envelope.csv, the XLSX sheet). */
+static const char *const table_cols[] = {
+    "com_index", "com_x_m",    "com_y_m",    "com_z_m",  "coverage",  "n",
+    "mass_limit_kg", "bound",  "ci_low_kg",  "ci_high_kg", "ci_level", "below_min",
+    "at_least_max", "complete", "weight_moment_line_kg",
+};
+#define NTABLE_COLS (sizeof table_cols / sizeof table_cols[0])
+
+/* The per-CoM table of an envelope's result: [[column names], [row], ...],
+ * one row per CoM position and coverage, cells numbers, strings, booleans
+ * or null. */
+static json_t *table_of(const json_t *res)
+{
+	json_t *t = json_array(), *h = json_array();
+	for (size_t i = 0; i < NTABLE_COLS; i++)
+		json_array_append_new(h, json_string(table_cols[i]));
+	json_array_append_new(t, h);
+	size_t i, k;
+	json_t *c, *l;
+	json_array_foreach(json_object_get(res, "com"), i, c)
+	{
+		json_t *cm = json_object_get(c, "com_m");
+		json_array_foreach(json_object_get(c, "limits"), k, l)
+		{
+			json_t *row = json_pack("[O, O, O, O, O, O, O, O, O, O, O, O, O, O, O]", json_object_get(c, "index"),
+						json_array_get(cm, 0), json_array_get(cm, 1), json_array_get(cm, 2),
+						json_object_get(l, "coverage"), json_object_get(c, "n"),
+						json_object_get(l, "mass_kg"), json_object_get(l, "bound"),
+						json_object_get(l, "ci_low_kg"), json_object_get(l, "ci_high_kg"),
+						json_object_get(l, "ci_level"), json_object_get(c, "below_min"),
+						json_object_get(c, "at_least_max"), json_object_get(c, "complete"),
+						json_object_get(c, "weight_moment_line_kg"));
+			json_array_append_new(t, row ? row : json_array());
+		}
 	}
-	*res = envelope_result(spec, pr, np, json_string_value(json_object_get(*env, "state")));
-	free(pr);
+	return t;
+}
+
+int api_envelope_table(struct q_db *q, int64_t id, json_t **table, char *err)
+{
+	json_t *env = NULL, *res = NULL;
+	int rc = envelope_load(q, id, &env, &res, err);
+	if (rc != 0)
+		return rc;
+	*table = table_of(res);
+	json_decref(res);
+	json_decref(env);
 	return 0;
 }
 
@@ -716,14 +795,9 @@ int api_envelope_get(struct api_req *r)
 	return api_reply_json(r, 200, out, etag);
 }
 
-/* A number for the CSV: %.10g, or empty for null. */
-static void csv_num(char **buf, size_t *len, size_t *cap, json_t *v, const char *sep)
+/* t appended to the CSV text. */
+static void csv_str(char **buf, size_t *len, size_t *cap, const char *t)
 {
-	char t[64];
-	if (json_is_number(v))
-		snprintf(t, sizeof t, "%.10g%s", json_number_value(v), sep);
-	else
-		snprintf(t, sizeof t, "%s", sep);
 	size_t n = strlen(t);
 	if (*len + n + 1 > *cap) {
 		*cap = (*len + n + 1) * 2;
@@ -733,15 +807,18 @@ static void csv_num(char **buf, size_t *len, size_t *cap, json_t *v, const char 
 	*len += n;
 }
 
-static void csv_str(char **buf, size_t *len, size_t *cap, const char *s)
+/* One cell: a number with %.10g, a string (the table's are plain words),
+ * true/false, or empty for null. */
+static void csv_cell(char **buf, size_t *len, size_t *cap, json_t *v)
 {
-	size_t n = strlen(s);
-	if (*len + n + 1 > *cap) {
-		*cap = (*len + n + 1) * 2;
-		*buf = base_xrealloc(*buf, *cap);
-	}
-	memcpy(*buf + *len, s, n + 1);
-	*len += n;
+	char t[64] = "";
+	if (json_is_number(v))
+		snprintf(t, sizeof t, "%.10g", json_number_value(v));
+	else if (json_is_string(v))
+		snprintf(t, sizeof t, "%s", json_string_value(v));
+	else if (json_is_boolean(v))
+		snprintf(t, sizeof t, "%s", json_is_true(v) ? "true" : "false");
+	csv_str(buf, len, cap, t);
 }
 
 int api_envelope_csv(struct api_req *r)
@@ -755,32 +832,16 @@ int api_envelope_csv(struct api_req *r)
 	size_t len = 0, cap = 4096;
 	char *buf = base_xmalloc(cap);
 	buf[0] = '\0';
-	csv_str(&buf, &len, &cap,
-		"com_index,com_x_m,com_y_m,com_z_m,coverage,n,mass_limit_kg,bound,ci_low_kg,ci_high_kg,ci_level,"
-		"below_min,at_least_max,complete\r\n");
-	size_t i, k;
-	json_t *c, *l;
-	json_array_foreach(json_object_get(res, "com"), i, c)
+	json_t *t = table_of(res), *row;
+	size_t i;
+	json_array_foreach(t, i, row)
 	{
-		json_array_foreach(json_object_get(c, "limits"), k, l)
-		{
-			json_t *cm = json_object_get(c, "com_m");
-			csv_num(&buf, &len, &cap, json_object_get(c, "index"), ",");
-			for (size_t a = 0; a < 3; a++)
-				csv_num(&buf, &len, &cap, json_array_get(cm, a), ",");
-			csv_num(&buf, &len, &cap, json_object_get(l, "coverage"), ",");
-			csv_num(&buf, &len, &cap, json_object_get(c, "n"), ",");
-			csv_num(&buf, &len, &cap, json_object_get(l, "mass_kg"), ",");
-			csv_str(&buf, &len, &cap, json_string_value(json_object_get(l, "bound")));
-			csv_str(&buf, &len, &cap, ",");
-			csv_num(&buf, &len, &cap, json_object_get(l, "ci_low_kg"), ",");
-			csv_num(&buf, &len, &cap, json_object_get(l, "ci_high_kg"), ",");
-			csv_num(&buf, &len, &cap, json_object_get(l, "ci_level"), ",");
-			csv_num(&buf, &len, &cap, json_object_get(c, "below_min"), ",");
-			csv_num(&buf, &len, &cap, json_object_get(c, "at_least_max"), ",");
-			csv_str(&buf, &len, &cap, json_is_true(json_object_get(c, "complete")) ? "true\r\n" : "false\r\n");
+		for (size_t k = 0; k < json_array_size(row); k++) {
+			csv_cell(&buf, &len, &cap, json_array_get(row, k));
+			csv_str(&buf, &len, &cap, k + 1 < json_array_size(row) ? "," : "\r\n");
 		}
 	}
+	json_decref(t);
 	json_decref(res);
 	json_decref(env);
 	char name[64];

@@ -4,7 +4,8 @@
  * JSON.  Everything here is a pure conversion from run objects (q_get's
  * JSON, daemon/q.h) and struct q_series to bytes or to one file; nothing
  * here opens the database, reads a request or writes to a connection, and
- * nothing keeps state between calls.
+ * nothing keeps state between calls.  An envelope's sheet is written from
+ * its table as api_envelope.c makes it.
  *
  * The summary table has the setup columns of api_int.h, then the numeric
  * metrics of core/metric.h in the table's order, then two text columns taken from a done
@@ -619,9 +620,36 @@ static int xlsx_timeline(lxw_workbook *wb, json_t *runs, struct api_timeline *co
 	return 0;
 }
 
+/* The sheet "Envelope": an envelope's per-CoM table (api_envelope_table). */
+static int xlsx_envelope(lxw_workbook *wb, const json_t *table, lxw_format *bold, char *err)
+{
+	lxw_worksheet *ws = workbook_add_worksheet(wb, "Envelope");
+	if (ws == NULL)
+		return fail(err, "cannot add the sheet \"Envelope\"");
+	lxw_error e = LXW_NO_ERROR;
+	for (size_t r = 0; r < json_array_size(table) && r < LXW_ROW_MAX && e == LXW_NO_ERROR; r++) {
+		json_t *row = json_array_get(table, r);
+		for (size_t c = 0; c < json_array_size(row) && e == LXW_NO_ERROR; c++) {
+			json_t *v = json_array_get(row, c);
+			if (json_is_number(v) && isfinite(json_number_value(v)))
+				e = worksheet_write_number(ws, (lxw_row_t)r, (lxw_col_t)c, json_number_value(v), NULL);
+			else if (json_is_string(v) && json_string_value(v)[0])
+				e = worksheet_write_string(ws, (lxw_row_t)r, (lxw_col_t)c, json_string_value(v),
+							   r == 0 ? bold : NULL);
+			else if (json_is_boolean(v))
+				e = worksheet_write_string(ws, (lxw_row_t)r, (lxw_col_t)c, json_is_true(v) ? "true" : "false",
+							   NULL);
+		}
+	}
+	if (e != LXW_NO_ERROR)
+		return xlsx_error(err, "Envelope", e);
+	worksheet_freeze_panes(ws, 1, 0);
+	return 0;
+}
+
 /* The sheets of the workbook; 0 or -1 with err filled.  The caller closes wb either way. */
 static int xlsx_fill(lxw_workbook *wb, json_t *runs, struct q_series *const *series,
-		     struct api_timeline *const *timelines, int max_series_sheets, char *err)
+		     struct api_timeline *const *timelines, int max_series_sheets, const json_t *table, char *err)
 {
 	lxw_format *bold = workbook_add_format(wb);
 	if (bold == NULL)
@@ -640,7 +668,9 @@ static int xlsx_fill(lxw_workbook *wb, json_t *runs, struct q_series *const *ser
 			return -1;
 		sheets++;
 	}
-	return timelines != NULL ? xlsx_timeline(wb, runs, timelines, bold, err) : 0;
+	if (timelines != NULL && xlsx_timeline(wb, runs, timelines, bold, err) != 0)
+		return -1;
+	return table != NULL ? xlsx_envelope(wb, table, bold, err) : 0;
 }
 
 static int sys_error(char *err, const char *path, const char *what)
@@ -652,13 +682,13 @@ static int sys_error(char *err, const char *path, const char *what)
 
 /* The workbook written by libxlsxwriter to file (errors name path). */
 static int xlsx_write(const char *file, const char *path, json_t *runs, struct q_series *const *series,
-		      struct api_timeline *const *timelines, int max_series_sheets, char *err)
+		      struct api_timeline *const *timelines, int max_series_sheets, const json_t *table, char *err)
 {
 	lxw_workbook_options opt = {.constant_memory = LXW_TRUE, .tmpdir = NULL, .use_zip64 = LXW_FALSE};
 	lxw_workbook *wb = workbook_new_opt(file, &opt);
 	if (wb == NULL)
 		return fail(err, "cannot create the workbook");
-	int rc = xlsx_fill(wb, runs, series, timelines, max_series_sheets, err);
+	int rc = xlsx_fill(wb, runs, series, timelines, max_series_sheets, table, err);
 	lxw_error e = workbook_close(wb); /* frees wb, whatever it returns */
 	if (rc == 0 && e != LXW_NO_ERROR)
 		rc = xlsx_error(err, path, e);
@@ -683,6 +713,12 @@ static int xlsx_write(const char *file, const char *path, json_t *runs, struct q
 int api_export_xlsx(json_t *runs, struct q_series *const *series, struct api_timeline *const *timelines,
 		    int max_series_sheets, const char *path, char *err)
 {
+	return api_export_xlsx_envelope(runs, series, timelines, max_series_sheets, NULL, path, err);
+}
+
+int api_export_xlsx_envelope(json_t *runs, struct q_series *const *series, struct api_timeline *const *timelines,
+			     int max_series_sheets, const json_t *table, const char *path, char *err)
+{
 	if (path == NULL)
 		return fail(err, "path: NULL");
 	size_t n = strlen(path);
@@ -701,7 +737,7 @@ int api_export_xlsx(json_t *runs, struct q_series *const *series, struct api_tim
 	int rc = fchmod(fd, 0644) == 0 ? 0 : sys_error(err, path, "chmod");
 	close(fd);
 	if (rc == 0)
-		rc = xlsx_write(tmp, path, runs, series, timelines, max_series_sheets, err);
+		rc = xlsx_write(tmp, path, runs, series, timelines, max_series_sheets, table, err);
 	if (rc == 0) {
 		fd = open(tmp, O_RDONLY | O_CLOEXEC);
 		if (fd < 0 || fsync(fd) != 0)

@@ -203,6 +203,9 @@ int api_population_get(struct api_req *r);
 int api_envelopes_post(struct api_req *r);
 int api_envelope_get(struct api_req *r);
 int api_envelope_csv(struct api_req *r);
+/* The per-CoM table of envelope id as envelope.csv has it: [[column
+ * names], [row], ...] (new reference in *table); 0 or Q_E* with err. */
+int api_envelope_table(struct q_db *q, int64_t id, json_t **table, char *err);
 /* api_sims.c, for api_population.c */
 int api_post_prelude(struct api_req *r, json_t **body, const char **key, char bh[17], int *rv);
 int api_parse_priority(struct api_req *r, json_t *body, int *prio, int *rv);
@@ -276,6 +279,11 @@ char *api_export_csv(json_t *runs, size_t *len);
  * per mission run in the order of runs.  0, or -1 with err filled. */
 int api_export_xlsx(json_t *runs, struct q_series *const *series, struct api_timeline *const *timelines,
 		    int max_series_sheets, const char *path, char *err);
+/* The same, and when table is not NULL a last sheet "Envelope" of its rows
+ * ([[column names], [row], ...]: api_envelope_table's), numbers as
+ * numbers, strings and booleans as text, null as an empty cell. */
+int api_export_xlsx_envelope(json_t *runs, struct q_series *const *series, struct api_timeline *const *timelines,
+			     int max_series_sheets, const json_t *table, const char *path, char *err);
 
 /* The series as CSV: header of channel names, a row per frame, numbers
  * with %.10g.  malloc'd, *len bytes; NULL on allocation failure. */

@@ -120,7 +120,10 @@ static const struct op_doc ops[] = {
 	 {{200, "text/csv; charset=utf-8", NULL, "the table"}}, "400,404"},
 	{"GET", "/api/v1/export.csv", "exportCsv", "One row per run: setup, times, metrics", "ids,batch", B_NONE,
 	 {{200, "text/csv; charset=utf-8", NULL, "the export"}}, "400,404"},
-	{"GET", "/api/v1/export.xlsx", "exportXlsx", "A Summary sheet and a sheet per done run's series", "ids,batch",
+	{"GET", "/api/v1/export.xlsx", "exportXlsx",
+	 "A Summary sheet, a sheet per done run's series, a Timeline sheet of missions and, for an envelope's batch, "
+	 "an Envelope sheet",
+	 "ids,batch",
 	 B_NONE, {{200, "application/vnd.openxmlformats-officedocument.spreadsheetml.sheet", NULL, "the export"}},
 	 "400,404"},
 	{"GET", "/api/v1/activities", "listActivities", "The built-in activities, then the uploaded ones by name", "",
@@ -446,6 +449,8 @@ static void envelope_schemas(json_t *s)
 		"  \"index\": {\"type\": \"integer\"}, \"value_m\": {\"type\": \"number\"},"
 		"  \"com_m\": {\"type\": \"array\", \"items\": {\"type\": \"number\"}}, \"n\": {\"type\": \"integer\"},"
 		"  \"below_min\": {\"type\": \"integer\"}, \"at_least_max\": {\"type\": \"integer\"}, \"complete\": {\"type\": \"boolean\"},"
+		"  \"weight_moment_line_kg\": {\"type\": [\"number\", \"null\"], \"description\": \"the HBE mass whose weight "
+		"moment about C0-C1 is 134 N*cm at this position\"},"
 		"  \"limits\": {\"type\": \"array\", \"items\": {\"type\": \"object\", \"required\": [\"coverage\", \"mass_kg\", "
 		"    \"ci_low_kg\", \"ci_high_kg\", \"ci_level\"], \"properties\": {"
 		"    \"coverage\": {\"type\": \"number\"}, \"mass_kg\": {\"type\": [\"number\", \"null\"]},"

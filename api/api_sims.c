@@ -786,13 +786,24 @@ int api_export_xlsx_get(struct api_req *r)
 			rc = api_run_timeline(r->s->q, json_integer_value(json_object_get(run, "id")), &tl[i], err);
 		k += tl[i] != NULL;
 	}
+	/* an envelope's batch: its table as a sheet "Envelope" too */
+	json_t *table = NULL, *b = NULL;
+	int64_t batch = 0;
+	const char *batch_s = api_query(r, "batch");
+	if (rc >= 0 && batch_s && api_parse_i64(batch_s, 1, INT64_C(1) << 53, &batch) == 0 &&
+	    q_batch_get(r->s->q, batch, &b, err) == 0) {
+		json_t *env = json_object_get(json_object_get(b, "spec"), "envelope");
+		if (json_is_integer(env) && api_envelope_table(r->s->q, json_integer_value(env), &table, err) != 0)
+			rc = -1;
+		json_decref(b);
+	}
 	const char *tmp = getenv("TMPDIR");
 	char path[PATH_MAX];
 	snprintf(path, sizeof path, "%s/htatd-export-XXXXXX", tmp && *tmp ? tmp : "/tmp");
 	int fd = rc >= 0 ? mkstemp(path) : -1;
 	if (fd >= 0) {
 		close(fd);
-		rc = api_export_xlsx(runs, series, tl, API_MAX_SERIES_SHEETS, path, err);
+		rc = api_export_xlsx_envelope(runs, series, tl, API_MAX_SERIES_SHEETS, table, path, err);
 	} else if (rc >= 0) {
 		rc = -1;
 		snprintf(err, sizeof err, "cannot create a temporary file: %s", strerror(errno));
@@ -803,6 +814,7 @@ int api_export_xlsx_get(struct api_req *r)
 	}
 	free(series);
 	free(tl);
+	json_decref(table);
 	json_decref(runs);
 	char *data = NULL;
 	size_t len = 0;

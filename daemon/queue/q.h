@@ -368,13 +368,15 @@ struct q_env_run {
 };
 
 /* One run of an envelope as it stands: its cell, mass, state and, done,
- * the limit's metric from its summary (NaN when not done or absent). */
+ * the limit's metric and the HBE's weight moment from its summary (NaN
+ * when not done or absent). */
 struct q_env_probe {
 	int64_t run_id;
 	int person, com;
 	double mass_kg;
 	enum q_state state;
 	double value;
+	double moment_Ncm; /* summary.hbe_weight_moment_Ncm */
 };
 
 /* A new envelope (state running) with spec (the resolved request) and its

@@ -157,7 +157,8 @@ int q_envelope_probes(struct q_db *q, int64_t envelope, int person, int com, con
 	snprintf(path, sizeof path, "$.\"%s\"", metric);
 	int rc = prepare(db,
 			 "SELECT er.run_id, er.person, er.com, er.mass_kg, r.state, "
-			 "CASE WHEN r.state = 'done' THEN json_extract(res.summary, ?2) END "
+			 "CASE WHEN r.state = 'done' THEN json_extract(res.summary, ?2) END, "
+			 "CASE WHEN r.state = 'done' THEN json_extract(res.summary, '$.hbe_weight_moment_Ncm') END "
 			 "FROM envelope_runs er JOIN runs r ON r.id = er.run_id "
 			 "LEFT JOIN results res ON res.run_id = er.run_id "
 			 "WHERE er.envelope_id = ?1 AND (?3 < 0 OR (er.person = ?3 AND er.com = ?4)) "
@@ -187,6 +188,8 @@ int q_envelope_probes(struct q_db *q, int64_t envelope, int person, int com, con
 			p[k].state = Q_FAILED;
 		int t = sqlite3_column_type(s, 5);
 		p[k].value = t == SQLITE_INTEGER || t == SQLITE_FLOAT ? sqlite3_column_double(s, 5) : NAN;
+		t = sqlite3_column_type(s, 6);
+		p[k].moment_Ncm = t == SQLITE_INTEGER || t == SQLITE_FLOAT ? sqlite3_column_double(s, 6) : NAN;
 		k++;
 	}
 	if (src != SQLITE_DONE) {

@@ -5,7 +5,9 @@
 # batch; every person's limit agrees with a brute-force grid of runs over
 # mass (the grid's limit within the grid's step of the envelope's); each
 # coverage's mass is the order statistic of the people's limits that the
-# definition gives (recomputed here); envelope.csv says what GET says; an
+# definition gives (recomputed here); each position's 134 N·cm line agrees
+# with the grid's weight moments; envelope.csv says what GET says, and so
+# does the sheet "Envelope" of the batch's export.xlsx (openpyxl); an
 # envelope with same_people_as and another limit (chosen from the grid,
 # so that some cells are bracketed whatever the model's figures) has the
 # same people, agrees with the grid too, and no person's limit moves
@@ -179,6 +181,42 @@ got=$(awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
 	{ m = $c["mass_limit_kg"]; printf "%s,%s,%s\n", $c["com_index"], $c["coverage"] + 0, m == "" ? "" : m + 0 }' "$T_DIR/e1.csv")
 want=$(echo "$want" | awk -F, '{ printf "%s,%s,%s\n", $1, $2 + 0, $3 == "" ? "" : $3 + 0 }')
 eq "envelope.csv's mass limits are GET's" "$got" "$want"
+
+# the 134 N·cm line against the grid's own runs at each position: 134 kg
+# over the moment per kg lies within what the grid's runs say
+cp "$T_DIR/e1.json" "$BODY"
+jq_ok "each position's 134 N·cm line is within the grid's runs' 134 x mass / weight moment" \
+	'[.com[] | .index as $c | .weight_moment_line_kg as $w
+	  | [$g[0].runs[] | select((.label | split(" ") | .[2] | tonumber) == $c and .summary.hbe_weight_moment_Ncm > 0)
+	     | 134 * (.label | split(" ") | .[3] | tonumber) / .summary.hbe_weight_moment_Ncm] as $r
+	  | ($r | length) > 0 and $w != null and $w >= ($r | min) - 1e-6 and $w <= ($r | max) + 1e-6] | all' \
+	--slurpfile g "$T_DIR/grid.json"
+
+# export.xlsx of the envelope's batch: its runs and the sheet "Envelope"
+# with envelope.csv's rows
+req GET "/api/v1/export.xlsx?batch=$B1"
+cp "$BODY" "$T_DIR/e1.xlsx"
+XR=$(dirname "$0")/xlsx_read.py
+if "$HTAT_PYTHON" -c 'import openpyxl' 2>/dev/null; then
+	if "$HTAT_PYTHON" "$XR" "$T_DIR/e1.xlsx" 200 >"$T_DIR/xlsx.json" 2>"$T_DIR/xlsx.err"; then
+		ok "openpyxl reads the envelope batch's export.xlsx"
+	else
+		not_ok "openpyxl reads the envelope batch's export.xlsx ($(cat "$T_DIR/xlsx.err"))"
+	fi
+	awk -F, '{ for (i = 1; i <= NF; i++) printf "%s%s", $i, i < NF ? "\t" : "\n" }' "$T_DIR/e1.csv" >"$T_DIR/e1.tsv"
+	jq -r '.sheet.Envelope.cells[] | map(.[1] // "" | if type == "number" then (. * 1e9 | round / 1e9) else . end | tostring) | join("\t")' \
+		"$T_DIR/xlsx.json" >"$T_DIR/xlsx.tsv" 2>/dev/null
+	awk -F'\t' '{ for (i = 1; i <= NF; i++) { v = $i; if (v ~ /^-?[0-9.]+(e-?[0-9]+)?$/) v = sprintf("%.6g", v); printf "%s%s", v, i < NF ? "\t" : "\n" } }' \
+		"$T_DIR/e1.tsv" >"$T_DIR/a.tsv"
+	awk -F'\t' '{ for (i = 1; i <= NF; i++) { v = $i; if (v ~ /^-?[0-9.]+(e-?[0-9]+)?$/) v = sprintf("%.6g", v); printf "%s%s", v, i < NF ? "\t" : "\n" } }' \
+		"$T_DIR/xlsx.tsv" >"$T_DIR/b.tsv"
+	cp "$T_DIR/xlsx.json" "$BODY"
+	jq_ok "the sheets: Summary, then Envelope last, with a bold frozen header" \
+		'.sheets[0] == "Summary" and .sheets[-1] == "Envelope" and .sheet.Envelope.bold_header and .sheet.Envelope.freeze == "A2"'
+	check "the Envelope sheet holds envelope.csv's cells" cmp -s "$T_DIR/a.tsv" "$T_DIR/b.tsv"
+else
+	skip "the envelope's XLSX sheet" "openpyxl is not installed"
+fi
 
 # -- the same people, another limit chosen from the grid ---------------------------------
 # the median over the cells of the metric at the grid's middle mass: some
