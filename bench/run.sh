@@ -14,6 +14,8 @@
 #   bench/throughput.sh   1,000 walking runs, two workers (projected when it
 #                         would take over 240 s)
 #   bench/slurm.sh        the slurm executor's overhead (skipped without one)
+#   bench/envelope.sh     issue 22's envelope: walking, 200 people of both
+#                         sexes x 8 CoM positions, POST to done
 # bench/load.sh (10,000 runs submitted and canceled through the API) is not
 # part of it any more: scale.sh measures the same endpoints at ten times the
 # size; run it by hand.  Every figure depends on the machine's load, which
@@ -47,6 +49,7 @@ step "the HTAT study (scripts/study.sh)" sh -c 'HTAT_STUDY_OUT="$2" HTAT_STUDY_W
 	sh "$BUILD" "$SOUT"
 step "1,000 walking runs (bench/throughput.sh)" sh bench/throughput.sh "$BUILD" 1000 240
 step "the slurm executor against the local one (bench/slurm.sh)" sh bench/slurm.sh "$BUILD"
+step "an envelope of 200 people x 8 CoM positions (bench/envelope.sh)" sh bench/envelope.sh "$BUILD" 200 600
 
 # the table
 get() { awk -v k="$1:" -v n="$2" '$1 == k && $2 == n { v = $3 } END { print v == "" ? "?" : v }' "$L"; }
@@ -77,6 +80,9 @@ row "1,000 walking runs$([ "$proj" = 1 ] && echo ' (projected)')" "$(get through
 row "  a run on a worker, exec to stored" "$(get throughput per_run_ms) ms" ""
 row "  workers idle between runs" "$(get throughput idle_pct) %" ""
 row "  htatd's CPU per run" "$(get throughput htatd_ms) ms" ""
+eproj=$(get envelope projected)
+row "envelope 200 people x 8 CoM$([ "$eproj" = 1 ] && echo ' (projected)')" "$(get envelope span_s) s" "<= 300 s"
+row "  its runs (a full grid at its tolerance)" "$(get envelope runs) ($(get envelope grid))" ""
 row "worker start-up: exec" "$(ms "$(get exec s)s")" "well under a run"
 row "worker start-up: prepare, 50th percentile" "$(ms "$(get prepare p50)s")" "well under a run"
 row "worker start-up: prepare, 5th pct., fatigue" "$(ms "$(get prepare p5_severe)s")" "well under a run"
