@@ -1,6 +1,6 @@
 #!/bin/sh
 # run.sh -- `make bench`: every benchmark, then one table of the figures of
-# issue 14 with the goal beside each (about 8 minutes on 2 cores).
+# issues 14 and 22 with the goal beside each (about 15 minutes on 2 cores).
 #
 #   bench_* binaries      the simulation's wall time per simulated second
 #                         (bench_cmc), a worker's preparation (bench_prepare),
@@ -60,7 +60,7 @@ ms() { case $1 in *ms) echo "${1%ms} ms" ;; *us) awk -v v="${1%us}" 'BEGIN { pri
 row() { printf '%-46s %-18s %s\n' "$1" "$2" "$3"; }
 proj=$(get throughput projected)
 echo
-echo "== make bench: issue 14's figures (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) CPUs)"
+echo "== make bench: issue 14's and 22's figures (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) CPUs)"
 row "figure" "measured" "goal"
 row "CMC walk, s wall per simulated s" "$(cmc walk)" "<= 0.05"
 row "CMC run, s wall per simulated s" "$(cmc run)" "<= 0.05"
