@@ -203,8 +203,15 @@ int api_population_get(struct api_req *r);
 int api_envelopes_post(struct api_req *r);
 int api_envelope_get(struct api_req *r);
 int api_envelope_csv(struct api_req *r);
-/* The per-CoM table of envelope id as envelope.csv has it: [[column
- * names], [row], ...] (new reference in *table); 0 or Q_E* with err. */
+/* api_envelope_result.c: the envelope id (q_envelope_get's object) and
+ * what it says now (GET's reply but the request; new references); 0 or
+ * Q_E* with err. */
+int api_envelope_load(struct q_db *q, int64_t id, json_t **env, json_t **res, char *err);
+/* The per-CoM table of a result of api_envelope_load: [[column names],
+ * [row], ...], one row per CoM position and coverage (new reference). */
+json_t *api_envelope_rows(const json_t *res);
+/* The per-CoM table of envelope id as envelope.csv has it (new reference in
+ * *table); 0 or Q_E* with err. */
 int api_envelope_table(struct q_db *q, int64_t id, json_t **table, char *err);
 /* api_sims.c, for api_population.c */
 int api_post_prelude(struct api_req *r, json_t **body, const char **key, char bh[17], int *rv);
