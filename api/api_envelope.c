@@ -363,7 +363,7 @@ static int parse_request(struct api_req *r, json_t *body, struct env_req *e, str
 		return refuse(b, "body", "an envelope must be a JSON object");
 	if (only_keys(body, "",
 		      (const char *const[]){"base", "population", "com", "mass_kg", "tolerance_kg", "search", "limit",
-					    "coverage", "label", NULL},
+					    "coverage", "label", "priority", NULL},
 		      "base, population, com, mass_kg, tolerance_kg, search, limit, coverage, label, priority", b))
 		return -1;
 	if (parse_base(body, e, b) || parse_com(body, e, b) || parse_search(body, e, b) ||

@@ -123,7 +123,10 @@ static json_t *envelope_result(const json_t *spec, const struct q_env_probe *pr,
 					      rank >= 1 && x == INFINITY ? kg(s.max_kg) : kg(x), "bound",
 					      rank < 1 ? "no_people" : x == -INFINITY ? "below_min" : x == INFINITY ? "at_least_max" : "",
 					      "rank", rank);
-			json_object_set_new(o, "ci_low_kg", lo >= 1 ? kg(L[lo - 1]) : json_null());
+			/* an order statistic at least max is max (as mass_kg); one
+			 * below min has no mass: null, as no bound at all */
+			json_object_set_new(o, "ci_low_kg", lo >= 1 ? (L[lo - 1] == INFINITY ? kg(s.max_kg) : kg(L[lo - 1]))
+								   : json_null());
 			json_object_set_new(o, "ci_high_kg", hi <= n ? (L[hi - 1] == INFINITY ? kg(s.max_kg) : kg(L[hi - 1]))
 								     : json_null());
 			json_object_set_new(o, "ci_ranks", json_pack("[ii]", lo, hi));

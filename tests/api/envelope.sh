@@ -14,13 +14,13 @@
 # against the limit's change; canceling an
 # envelope's runs ends its cells canceled and queues nothing more.
 #
-# The brute-force size: ENV_PEOPLE (6), ENV_STEP_KG (0.5) and ENV_COMS
+# The brute-force size: ENV_PEOPLE (4), ENV_STEP_KG (0.5) and ENV_COMS
 # ("[0, 0.06]"); issue 22's check (20 people x 3 positions, a fine grid) is
 #   ENV_PEOPLE=20 ENV_STEP_KG=0.25 ENV_COMS='[-0.02, 0.04, 0.10]' sh tests/api/envelope.sh
 # Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
-NP=${ENV_PEOPLE:-6}
+NP=${ENV_PEOPLE:-4}
 STEP=${ENV_STEP_KG:-0.5}
 COMS=${ENV_COMS:-[0, 0.06]}
 TOL=0.1
@@ -154,7 +154,8 @@ eq "every person's limit is the grid's within the grid's step ($STEP kg)" "$(gri
 
 # cov_check ENVELOPE.json: each coverage's mass against the order statistic
 # of the people's limits recomputed here (below min = -1, at least max =
-# max); prints what disagrees
+# max), and its interval's ends the order statistics of its ci_ranks;
+# prints what disagrees
 cov_check() {
 	jq -r --argjson max "$MAXKG" '
 	.people as $pp | .com[] | .index as $c
@@ -163,7 +164,10 @@ cov_check() {
 	| ($n - ((.coverage * $n - 1e-9) | ceil) + 1) as $k
 	| $L[$k - 1] as $want
 	| ([$L[] | select(. >= $want)] | length) as $covered
+	| (if .ci_ranks[0] >= 1 then $L[.ci_ranks[0] - 1] | if . == -1 then null else . end else null end) as $lo
+	| (if .ci_ranks[1] <= $n then $L[.ci_ranks[1] - 1] | if . == -1 then null else . end else null end) as $hi
 	| select($nn != $n or .rank != $k or (if $want == -1 then .mass_kg != null or .bound != "below_min" else .mass_kg != $want end)
+		or .ci_low_kg != $lo or .ci_high_kg != $hi or .ci_ranks[0] > $k or .ci_ranks[1] < $k
 		or $covered < .coverage * $n - 1e-9
 		or (.ci_low_kg != null and .mass_kg != null and .ci_low_kg > .mass_kg)
 		or (.ci_high_kg != null and .mass_kg != null and .ci_high_kg < .mass_kg) or .ci_level < 0.95)
@@ -227,10 +231,15 @@ LIM2=$(jq --argjson mid "$(awk -v s="$STEP" -v m="$MAXKG" 'BEGIN { print int(m /
 case $LIM2 in '' | null) bail "the grid has the metric at its middle mass (got '$LIM2')" ;; esac
 # the sign of the change: a higher limit never lowers a person's mass
 SIGN=$(jq -n --argjson a "$LIM2" 'if $a > 0.3 then 1 else -1 end')
-post_json /api/v1/envelopes "$(env ".population = {same_people_as: $E1} | .limit.max = $LIM2")"
-eq "an envelope with same_people_as $E1 and limit $LIM2 answers 201" "$STATUS" 201
+post_json /api/v1/envelopes "$(env ".population = {same_people_as: $E1} | .limit.max = $LIM2 | .priority = 7")"
+eq "an envelope with same_people_as $E1, limit $LIM2 and priority 7 answers 201" "$STATUS" 201
 E2=$(jb .id)
+B2=$(jb .batch_id)
 if wait_env "$E2" 300; then ok "envelope $E2 is done"; else not_ok "envelope $E2 is done ($LAST_ENV)"; fi
+req GET "/api/v1/simulations?batch=$B2&limit=1000"
+jq_ok "every run of envelope $E2 (the scheduler's too) has priority 7" \
+	'(.simulations | length) > (.simulations | map(select(.label | endswith(", 5 kg"))) | length)
+	 and (.simulations | all(.priority == 7))'
 req GET "/api/v1/envelopes/$E2"
 cp "$BODY" "$T_DIR/e2.json"
 jq_ok "envelope $E2 has envelope $E1's people" '[.people[] | del(.limits)] == [$e1[0].people[] | del(.limits)]

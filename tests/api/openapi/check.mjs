@@ -172,6 +172,22 @@ if (sw.json) {
 	await call("POST", `/api/v1/simulations/${sw.json.ids[0]}/cancel`);
 	await call("DELETE", `/api/v1/simulations/${sw.json.ids[1]}`);
 }
+// an envelope (issue 22): 2 people at 1 position, run to done
+const envReq = { base: { activity: "prone", fatigue: "none" }, population: { sexes: ["female", "male"], n: 2, seed: 1 },
+	com: { axis: "x", values_m: [0.04], y_m: 0.05 }, mass_kg: { min: 0, max: 4 }, tolerance_kg: 1,
+	limit: { metric: "extension_effort_peak", max: 0.3 }, coverage: [0.5], priority: 6 };
+const env = await call("POST", "/api/v1/envelopes", envReq);
+if (env.json?.id) {
+	for (let i = 0; i < 240; i++) {
+		const g = await (await fetch(`${BASE}/api/v1/envelopes/${env.json.id}`)).json();
+		if (g.state === "done") break;
+		await wait(500);
+	}
+	await call("GET", `/api/v1/envelopes/${env.json.id}`);
+	await call("GET", `/api/v1/envelopes/${env.json.id}/envelope.csv`);
+}
+await call("POST", "/api/v1/envelopes", { ...envReq, coverage: [1.5] });
+await call("GET", "/api/v1/envelopes/999999");
 // errors
 await call("POST", "/api/v1/simulations", { sex: "robot", activity: "walk" });
 await call("POST", "/api/v1/simulations", "{", { "Content-Type": "application/json" });
