@@ -78,8 +78,8 @@ only_allowed "daemon/queue includes only base.h, core's metric.h (the result con
 	"base.h metric.h $(headers daemon/queue | tr '\n' ' ')" daemon/queue
 only_allowed "daemon/exec includes only base.h, q.h and its own headers" \
 	"base.h q.h $(headers daemon/exec | tr '\n' ' ')" daemon/exec
-only_allowed "api/ includes only base.h, q.h, its own api*.h and core's sim.h and metric.h" \
-	"base.h q.h sim.h metric.h $(headers api | grep '^api' | tr '\n' ' ')" api
+only_allowed "api/ includes only base.h, q.h, its own api*.h and core's sim.h, metric.h and envelope.h" \
+	"base.h q.h sim.h metric.h envelope.h $(headers api | grep '^api' | tr '\n' ' ')" api
 
 # 7. api/ uses of core only its contract part (the Makefile's CORE_CONTRACT,
 # which htatd links): every sim_* function api/ calls is defined there.
