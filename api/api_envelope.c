@@ -3,7 +3,7 @@
  * mass, at each centre-of-mass position, a share of a population stays
  * within a limit on a metric.
  *
- * POST /api/v1/envelopes {"base": setup (no sex, hbe or mission),
+ * POST /api/v1/envelopes {"base": setup or mission (no sex or hbe),
  * "population": {"sexes": [...], "n": N, "seed": S, "sample": [...]} or
  * {"same_people_as": ENVELOPE_ID}, "com": {"axis": "x", "values_m": [...],
  * "y_m": ..., "z_m": ...}, "mass_kg": {"min", "max"}, "tolerance_kg",
@@ -97,6 +97,7 @@ struct env_req {
 	int ncom;
 	struct sim_env_search search;
 	const char *metric;
+	int mission; /* base is a mission: its metrics may be the limit's */
 };
 
 static int parse_base(json_t *body, struct env_req *e, struct env_bad *b)
@@ -108,8 +109,7 @@ static int parse_base(json_t *body, struct env_req *e, struct env_bad *b)
 		return refuse(b, "base.sex", "is set by population.sexes; leave it out");
 	if (json_object_get(base, "hbe"))
 		return refuse(b, "base.hbe", "the envelope sets the HBE's mass and centre of mass (mass_kg, com); leave it out");
-	if (json_object_get(base, "mission"))
-		return refuse(b, "base.mission", "an envelope over a mission is not built yet: give a single activity");
+	e->mission = json_object_get(base, "mission") != NULL; /* checked with the runs' setups */
 	if (json_object_get(base, "label"))
 		return refuse(b, "base.label", "the runs' labels are made from the envelope's label; give label instead");
 	json_object_set(e->spec, "base", base);
@@ -205,10 +205,12 @@ static int parse_search(json_t *body, struct env_req *e, struct env_bad *b)
 		return -1;
 	const char *name = json_string_value(json_object_get(l, "metric"));
 	const struct sim_metric *sm = name ? sim_metric_find(name) : NULL;
-	if (sm == NULL || !sm->key || sm->type == SIM_METRIC_STRING || sm->mission)
+	int fits = sm != NULL && sm->type != SIM_METRIC_STRING && (sm->mission ? e->mission : sm->key);
+	if (!fits)
 		return refuse(b, "limit.metric",
-			      "must name a key metric of a single activity's summary (GET /api/v1/options: metrics[] "
-			      "with key true and mission false, e.g. extension_effort_peak, t1c7_impulse_Ns)");
+			      "must name a key metric of the summary (GET /api/v1/options: metrics[] with key true, e.g. "
+			      "extension_effort_peak, t1c7_impulse_Ns) or, when base is a mission, a mission metric (mission "
+			      "true, e.g. final_extension_strength_fraction, mission_t1c7_impulse_Ns)");
 	json_t *lmax = json_object_get(l, "max"), *lmin = json_object_get(l, "min");
 	if ((lmax != NULL) == (lmin != NULL))
 		return refuse(b, "limit", "give exactly one of max (within: value <= max) and min (within: value >= min)");

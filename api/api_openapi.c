@@ -394,13 +394,14 @@ static void envelope_schemas(json_t *s)
 	json_t *metrics = json_array();
 	for (int i = 0; i < sim_metric_count(); i++) {
 		const struct sim_metric *m = sim_metric_at(i);
-		if (m->key && !m->mission && m->type != SIM_METRIC_STRING)
+		if ((m->key || m->mission) && m->type != SIM_METRIC_STRING) /* mission metrics: a mission's base */
 			json_array_append_new(metrics, json_string(m->name));
 	}
 	json_t *req = json_loads(
 	    "{\"type\": \"object\", \"additionalProperties\": false, "
 	    "\"required\": [\"base\", \"population\", \"com\", \"mass_kg\", \"limit\"], \"properties\": {"
-	    "\"base\": {\"type\": \"object\", \"description\": \"a setup without sex, hbe, mission or label\"},"
+	    "\"base\": {\"type\": \"object\", \"description\": \"a setup (an activity or a mission) without sex, hbe or "
+	    "label\"},"
 	    "\"population\": {\"type\": \"object\", \"additionalProperties\": false, \"properties\": {"
 	    "  \"sexes\": {\"type\": \"array\", \"items\": {\"enum\": [\"female\", \"male\"]}, \"minItems\": 1, \"maxItems\": 2},"
 	    "  \"n\": {\"type\": \"integer\", \"minimum\": 1, \"maximum\": 2000, \"description\": \"people in all, split evenly over the sexes\"},"

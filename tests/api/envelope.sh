@@ -11,7 +11,8 @@
 # envelope with same_people_as and another limit (chosen from the grid,
 # so that some cells are bracketed whatever the model's figures) has the
 # same people, agrees with the grid too, and no person's limit moves
-# against the limit's change; canceling an
+# against the limit's change; a short mission as the base with a mission
+# metric as the limit (chosen under every person's value at max) is searched; canceling an
 # envelope's runs ends its cells canceled and queues nothing more.
 #
 # The brute-force size: ENV_PEOPLE (4), ENV_STEP_KG (0.5) and ENV_COMS
@@ -258,6 +259,36 @@ jq_ok "limit $LIM2 against 0.3: every person's mass moves the same way as the li
 	  | (($p[$i].limits[$c] | m) - ($e1[0].people[$i].limits[$c] | m)) * $sign | select(. < -$tol)]
 	 | length == 0' --slurpfile e1 "$T_DIR/e1.json" --argjson tol "$TOL" --argjson sign "$SIGN"
 
+
+# -- a mission as the base, a mission metric as the limit --------------------------------
+MISSION='{"fatigue": "none", "mission": {"segments": [{"activity": "walk", "duration_s": 3},
+	{"activity": "stand", "duration_s": 2, "hbe": {"mass_kg": 0}}]}}'
+post_json /api/v1/envelopes "$(env ".base = $MISSION | .population.n = 2 | .com.values_m = [0.04] | .tolerance_kg = 0.5
+	| .limit = {metric: \"mission_t1c7_impulse_Ns\", max: 1e9}")"
+eq "an envelope over a mission (limit mission_t1c7_impulse_Ns <= 1e9) answers 201" "$STATUS" 201
+EM=$(jb .id)
+BM=$(jb .batch_id)
+if wait_env "$EM" 120; then ok "the mission envelope $EM is done"; else not_ok "the mission envelope $EM is done ($LAST_ENV)"; fi
+req GET "/api/v1/simulations?batch=$BM"
+cp "$BODY" "$T_DIR/em-runs.json"
+jq_ok "its runs are missions at the searched mass, a segment's own HBE (helmet off) kept" \
+	'(.simulations | length) == 2 and (.simulations | all(.state == "done" and .setup.hbe.mass_kg == 5
+	  and .setup.mission.segments[1].hbe.mass_kg == 0 and (.setup.mission.segments | length) == 2
+	  and .summary.mission_t1c7_impulse_Ns > 0))'
+# the limit under every person's impulse at 5 kg: each cell is over at max, so
+# the search runs on the mission metric (bracketed or, over at 0 kg too, below min)
+LIMM=$(jq '[.simulations[].summary.mission_t1c7_impulse_Ns] | min * 0.9' "$T_DIR/em-runs.json")
+post_json /api/v1/envelopes "$(env ".base = $MISSION | .population = {same_people_as: $EM} | .com.values_m = [0.04]
+	| .tolerance_kg = 0.5 | .limit = {metric: \"mission_t1c7_impulse_Ns\", max: $LIMM}")"
+eq "the same people with limit $LIMM N·s answers 201" "$STATUS" 201
+EM2=$(jb .id)
+if wait_env "$EM2" 300; then ok "envelope $EM2 is done"; else not_ok "envelope $EM2 is done ($LAST_ENV)"; fi
+req GET "/api/v1/envelopes/$EM2"
+jq_ok "every cell was searched below max: bracketed within the tolerance or below min, with at least 2 runs" \
+	'[.people[].limits[]] | length == 2 and all(.state == "done" and .runs >= 2 and
+	  ((.outcome == "bracketed" and .hi_kg - .lo_kg <= 0.5 + 1e-6 and .hi_kg <= 5) or .outcome == "below_min"))'
+post_json /api/v1/envelopes "$(env '.limit = {metric: "final_extension_strength_fraction", min: 0.8}')"
+expect_problem "a mission metric on a single activity's envelope is refused naming limit.metric" 400 limit.metric
 
 # -- canceled: the cells end canceled, nothing more is queued -------------------------------
 post_json /api/v1/envelopes "$(env '.population.n = 2 | .com.values_m = [0.02] | .label = "slow:30"')"
