@@ -1,6 +1,6 @@
 #!/bin/sh
 # run.sh -- `make bench`: every benchmark, then one table of the figures of
-# issue 14 with the goal beside each (about 8 minutes on 2 cores).
+# issues 14 and 22 with the goal beside each (about 15 minutes on 2 cores).
 #
 #   bench_* binaries      the simulation's wall time per simulated second
 #                         (bench_cmc), a worker's preparation (bench_prepare),
@@ -14,6 +14,8 @@
 #   bench/throughput.sh   1,000 walking runs, two workers (projected when it
 #                         would take over 240 s)
 #   bench/slurm.sh        the slurm executor's overhead (skipped without one)
+#   bench/envelope.sh     issue 22's envelope: walking, 200 people of both
+#                         sexes x 8 CoM positions, POST to done
 # bench/load.sh (10,000 runs submitted and canceled through the API) is not
 # part of it any more: scale.sh measures the same endpoints at ten times the
 # size; run it by hand.  Every figure depends on the machine's load, which
@@ -47,6 +49,7 @@ step "the HTAT study (scripts/study.sh)" sh -c 'HTAT_STUDY_OUT="$2" HTAT_STUDY_W
 	sh "$BUILD" "$SOUT"
 step "1,000 walking runs (bench/throughput.sh)" sh bench/throughput.sh "$BUILD" 1000 240
 step "the slurm executor against the local one (bench/slurm.sh)" sh bench/slurm.sh "$BUILD"
+step "an envelope of 200 people x 8 CoM positions (bench/envelope.sh)" sh bench/envelope.sh "$BUILD" 200 600
 
 # the table
 get() { awk -v k="$1:" -v n="$2" '$1 == k && $2 == n { v = $3 } END { print v == "" ? "?" : v }' "$L"; }
@@ -57,7 +60,7 @@ ms() { case $1 in *ms) echo "${1%ms} ms" ;; *us) awk -v v="${1%us}" 'BEGIN { pri
 row() { printf '%-46s %-18s %s\n' "$1" "$2" "$3"; }
 proj=$(get throughput projected)
 echo
-echo "== make bench: issue 14's figures (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) CPUs)"
+echo "== make bench: issue 14's and 22's figures (load average at the end: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) CPUs)"
 row "figure" "measured" "goal"
 row "CMC walk, s wall per simulated s" "$(cmc walk)" "<= 0.05"
 row "CMC run, s wall per simulated s" "$(cmc run)" "<= 0.05"
@@ -77,6 +80,9 @@ row "1,000 walking runs$([ "$proj" = 1 ] && echo ' (projected)')" "$(get through
 row "  a run on a worker, exec to stored" "$(get throughput per_run_ms) ms" ""
 row "  workers idle between runs" "$(get throughput idle_pct) %" ""
 row "  htatd's CPU per run" "$(get throughput htatd_ms) ms" ""
+eproj=$(get envelope projected)
+row "envelope 200 people x 8 CoM$([ "$eproj" = 1 ] && echo ' (projected)')" "$(get envelope span_s) s" "<= 300 s"
+row "  its runs (a full grid at its tolerance)" "$(get envelope runs) ($(get envelope grid))" ""
 row "worker start-up: exec" "$(ms "$(get exec s)s")" "well under a run"
 row "worker start-up: prepare, 50th percentile" "$(ms "$(get prepare p50)s")" "well under a run"
 row "worker start-up: prepare, 5th pct., fatigue" "$(ms "$(get prepare p5_severe)s")" "well under a run"
