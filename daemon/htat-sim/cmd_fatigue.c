@@ -277,6 +277,17 @@ static json_t *figs_json(const struct sim_fatigue_day_figs *f)
 	return j;
 }
 
+/* An option's number in (lo, hi] (open_lo) or [lo, hi]: 0, or the usage
+ * error naming the option and what it expects (exit 2). */
+static int opt_in(const char *cmd, const char *opt, const char *arg, double lo, double hi, int open_lo,
+		  const char *what, double *v)
+{
+	if (hs_parse_double(arg, v) != 0 || !(open_lo ? *v > lo : *v >= lo) || !(*v <= hi))
+		return hs_usage(cmd, "%s: expected %s in %c%g, %g], got '%s'", opt, what, open_lo ? '(' : '[', lo, hi,
+				arg);
+	return 0;
+}
+
 /* "D:L,D:L,..." (seconds, percent of strength; L 100 = maximal). */
 static int parse_phases(const char *s, struct sim_fatigue_phase *ph, int max, int *n)
 {
@@ -348,31 +359,31 @@ int hs_cmd_fatigue_bench(int argc, char **argv)
 			proto = optarg;
 			break;
 		case 'l':
-			if (hs_parse_double(optarg, &load) != 0 || !(load > 0 && load <= 100))
-				return hs_usage(cmd, "--load: expected a percent of strength in (0, 100], got '%s'", optarg);
+			if (opt_in(cmd, "--load", optarg, 0, 100, 1, "a percent of strength", &load) != 0)
+				return HS_EXIT_USAGE;
 			break;
 		case 'o':
-			if (hs_parse_double(optarg, &on) != 0 || !(on > 0 && on <= 3600))
-				return hs_usage(cmd, "--on: expected seconds in (0, 3600], got '%s'", optarg);
+			if (opt_in(cmd, "--on", optarg, 0, 3600, 1, "seconds", &on) != 0)
+				return HS_EXIT_USAGE;
 			break;
 		case 'O':
-			if (hs_parse_double(optarg, &off) != 0 || !(off >= 0 && off <= 3600))
-				return hs_usage(cmd, "--off: expected seconds in [0, 3600], got '%s'", optarg);
+			if (opt_in(cmd, "--off", optarg, 0, 3600, 0, "seconds", &off) != 0)
+				return HS_EXIT_USAGE;
 			break;
 		case 'P':
 			phs = optarg;
 			break;
 		case 't':
-			if (hs_parse_double(optarg, &minutes) != 0 || !(minutes > 0 && minutes <= 10080))
-				return hs_usage(cmd, "--minutes: expected a duration in (0, 10080], got '%s'", optarg);
+			if (opt_in(cmd, "--minutes", optarg, 0, 10080, 1, "minutes", &minutes) != 0)
+				return HS_EXIT_USAGE;
 			break;
 		case 'R':
-			if (hs_parse_double(optarg, &rest_min) != 0 || !(rest_min >= 0 && rest_min <= 10080))
-				return hs_usage(cmd, "--rest-minutes: expected a duration in [0, 10080], got '%s'", optarg);
+			if (opt_in(cmd, "--rest-minutes", optarg, 0, 10080, 0, "minutes", &rest_min) != 0)
+				return HS_EXIT_USAGE;
 			break;
 		case 's':
-			if (hs_parse_double(optarg, &sample) != 0 || !(sample >= 0.5 && sample <= 86400))
-				return hs_usage(cmd, "--sample: expected seconds in [0.5, 86400], got '%s'", optarg);
+			if (opt_in(cmd, "--sample", optarg, 0.5, 86400, 0, "seconds", &sample) != 0)
+				return HS_EXIT_USAGE;
 			break;
 		case 'S':
 			if (hs_parse_double(optarg, &stand) != 0 || !(stand > 0 && stand < 100))
