@@ -228,6 +228,63 @@ static void svec_free(struct svec *s)
 	s->n = s->cap = 0;
 }
 
+/* Duplicate names (column labels, markers) are found by sorting, not by
+ * comparing each name with every earlier one: that took 95,000 labels 21 s
+ * on htatd's event loop (issue 24).  A span is a name of n bytes and the
+ * position i of its column; first_dup answers what the pairwise loop did. */
+struct span {
+	const char *b;
+	size_t n, i;
+};
+
+static int span_cmp(const void *pa, const void *pb)
+{
+	const struct span *a = pa, *b = pb;
+	int c = memcmp(a->b, b->b, a->n < b->n ? a->n : b->n);
+	if (c != 0)
+		return c;
+	if (a->n != b->n)
+		return a->n < b->n ? -1 : 1;
+	return a->i < b->i ? -1 : a->i > b->i;
+}
+
+/* The span with the lowest position whose name equals that of a span of a
+ * lower position, or NULL when all n names differ.  Sorts s (by name, then
+ * position): O(n log n) whatever the names. */
+static const struct span *first_dup(struct span *s, size_t n)
+{
+	const struct span *d = NULL;
+	if (n < 2)
+		return NULL;
+	qsort(s, n, sizeof(*s), span_cmp);
+	for (size_t k = 1; k < n; k++)
+		if (s[k].n == s[k - 1].n && memcmp(s[k].b, s[k - 1].b, s[k].n) == 0 && (d == NULL || s[k].i < d->i))
+			d = &s[k];
+	return d;
+}
+
+/* A growing array of spans; false when out of memory. */
+struct spanv {
+	struct span *v;
+	size_t n, cap;
+};
+
+static bool spanv_push(struct spanv *s, const char *b, size_t n, size_t i)
+{
+	if (s->n == s->cap) {
+		size_t cap = s->cap > 0 ? s->cap * 2 : 64;
+		if (cap > SIZE_MAX / sizeof(struct span))
+			return false;
+		struct span *v = realloc(s->v, cap * sizeof(struct span));
+		if (v == NULL)
+			return false;
+		s->v = v;
+		s->cap = cap;
+	}
+	s->v[s->n++] = (struct span){.b = b, .n = n, .i = i};
+	return true;
+}
+
 /* ------------------------------------------------------------------------ */
 /* lines, fields, numbers                                                    */
 /* ------------------------------------------------------------------------ */
@@ -667,23 +724,47 @@ static int sto_labels(struct cursor *c, const struct sto_hdr *h, struct svec *la
 		trim(&b, &e);
 		bool tabs = memchr(b, '\t', (size_t)(e - b)) != NULL;
 		const char *p = b, *fb, *fe;
+		/* The first error of the scan wins; a duplicate is one too, found
+		 * after the scan among the labels before the other error's column
+		 * (first_dup), so the message is the one a pairwise check gives. */
+		enum { LAB_OK, LAB_EMPTY, LAB_TIME, LAB_NOMEM } bad = LAB_OK;
+		const char *bb = NULL, *be = NULL;
+		struct spanv seen = {0};
 		while (tabs ? next_field(&p, e, &fb, &fe) : next_token(&p, e, &fb, &fe)) {
-			int col = (int)(fb - c->lb) + 1;
-			if (fb == fe)
-				return sim_error(err, SIM_EPARSE, "%s:%d:%d: empty column label (column %zu)", name,
-						 c->line, col, labels->n + 1);
-			for (size_t i = 0; i < labels->n; i++)
-				if (strlen(labels->v[i]) == (size_t)(fe - fb) &&
-				    memcmp(labels->v[i], fb, (size_t)(fe - fb)) == 0)
-					return sim_error(err, SIM_EPARSE, "%s:%d:%d: duplicate column label '%.*s'", name,
-							 c->line, col, SHOWN(fb, fe), fb);
-			if (labels->n == 0 && !word_ci(fb, fe, "time"))
-				return sim_error(err, SIM_EPARSE, "%s:%d:%d: the first column must be 'time', got '%.*s'",
-						 name, c->line, col, SHOWN(fb, fe), fb);
-			if (labels->n >= (size_t)INT_MAX || !svec_push(labels, labels->n == 0 ? "time" : fb,
-								       labels->n == 0 ? 4 : (size_t)(fe - fb)))
-				return sim_error(err, SIM_ENOMEM, "%s: out of memory", name);
+			bb = fb;
+			be = fe;
+			if (fb == fe) {
+				bad = LAB_EMPTY;
+				break;
+			}
+			if (labels->n == 0 && !word_ci(fb, fe, "time")) {
+				bad = LAB_TIME;
+				break;
+			}
+			if (!spanv_push(&seen, labels->n == 0 ? "time" : fb, labels->n == 0 ? 4 : (size_t)(fe - fb),
+			                labels->n) ||
+			    labels->n >= (size_t)INT_MAX ||
+			    !svec_push(labels, labels->n == 0 ? "time" : fb, labels->n == 0 ? 4 : (size_t)(fe - fb))) {
+				bad = LAB_NOMEM;
+				break;
+			}
 		}
+		const struct span *d = first_dup(seen.v, seen.n);
+		int rc = 0;
+		if (d != NULL)
+			rc = sim_error(err, SIM_EPARSE, "%s:%d:%d: duplicate column label '%.*s'", name, c->line,
+			               (int)(d->b - c->lb) + 1, SHOWN(d->b, d->b + d->n), d->b);
+		else if (bad == LAB_EMPTY)
+			rc = sim_error(err, SIM_EPARSE, "%s:%d:%d: empty column label (column %zu)", name, c->line,
+			               (int)(bb - c->lb) + 1, labels->n + 1);
+		else if (bad == LAB_TIME)
+			rc = sim_error(err, SIM_EPARSE, "%s:%d:%d: the first column must be 'time', got '%.*s'", name,
+			               c->line, (int)(bb - c->lb) + 1, SHOWN(bb, be), bb);
+		else if (bad == LAB_NOMEM)
+			rc = sim_error(err, SIM_ENOMEM, "%s: out of memory", name);
+		free(seen.v);
+		if (rc != 0)
+			return rc;
 		break;
 	}
 	if (!have_labels)
@@ -831,14 +912,29 @@ static int check_writable(const struct sim_table *t, const char *path, char *err
 		return sim_error(err, SIM_EINVAL, "%s: table: no columns", path);
 	if (strpbrk(t->name, "\n\r=") != NULL)
 		return sim_error(err, SIM_EINVAL, "%s: table name '%s': no newline or '=' allowed", path, t->name);
-	for (int i = 0; i < t->ncols; i++) {
-		const char *l = t->labels[i];
-		if (l == NULL || l[0] == '\0' || strpbrk(l, " \t\n\r\v\f") != NULL)
-			return sim_error(err, SIM_EINVAL, "%s: labels[%d] '%s': empty or contains a blank", path, i,
-					 l != NULL ? l : "");
-		for (int j = 0; j < i; j++)
-			if (strcmp(t->labels[j], l) == 0)
-				return sim_error(err, SIM_EINVAL, "%s: labels[%d] '%s': duplicate", path, i, l);
+	{
+		/* the first blank label, and the first duplicate before it (first_dup) */
+		int blank_at = t->ncols;
+		for (int i = 0; i < t->ncols && blank_at == t->ncols; i++) {
+			const char *l = t->labels[i];
+			if (l == NULL || l[0] == '\0' || strpbrk(l, " \t\n\r\v\f") != NULL)
+				blank_at = i;
+		}
+		struct span *sp = malloc((size_t)(blank_at > 0 ? blank_at : 1) * sizeof(*sp));
+		if (sp == NULL)
+			return sim_error(err, SIM_ENOMEM, "%s: out of memory", path);
+		for (int i = 0; i < blank_at; i++)
+			sp[i] = (struct span){.b = t->labels[i], .n = strlen(t->labels[i]), .i = (size_t)i};
+		const struct span *d = first_dup(sp, (size_t)blank_at);
+		int di = d != NULL ? (int)d->i : -1;
+		free(sp);
+		if (di >= 0)
+			return sim_error(err, SIM_EINVAL, "%s: labels[%d] '%s': duplicate", path, di, t->labels[di]);
+		if (blank_at < t->ncols) {
+			const char *l = t->labels[blank_at];
+			return sim_error(err, SIM_EINVAL, "%s: labels[%d] '%s': empty or contains a blank", path,
+			                 blank_at, l != NULL ? l : "");
+		}
 	}
 	if (strcmp(t->labels[0], "time") != 0)
 		return sim_error(err, SIM_EINVAL, "%s: labels[0] must be 'time', is '%s'", path, t->labels[0]);
@@ -1058,18 +1154,26 @@ static int trc_markers(struct cursor *c, struct svec *labels, struct fields *f, 
 		rc = sim_error(err, SIM_ENOMEM, "%s: out of memory", name);
 		return rc;
 	}
+	{
+		/* the first marker named as an earlier one (first_dup) */
+		struct spanv seen = {0};
+		bool oom = false;
+		for (size_t i = 2; i < f->n && !oom; i++)
+			if (f->b[i] != f->e[i])
+				oom = !spanv_push(&seen, f->b[i], (size_t)(f->e[i] - f->b[i]), i);
+		const struct span *d = oom ? NULL : first_dup(seen.v, seen.n);
+		if (oom)
+			rc = sim_error(err, SIM_ENOMEM, "%s: out of memory", name);
+		else if (d != NULL)
+			rc = sim_error(err, SIM_EPARSE, "%s:%d:%d: duplicate marker '%.*s'", name, c->line,
+			               (int)(d->b - c->lb) + 1, (int)(d->n > TOK_SHOW ? TOK_SHOW : d->n), d->b);
+		free(seen.v);
+		if (oom || d != NULL)
+			return rc;
+	}
 	for (size_t i = 2; i < f->n; i++) {
 		if (f->b[i] == f->e[i])
 			continue;
-		for (size_t j = 1; j < labels->n; j += 3)
-			if (strlen(labels->v[j]) == (size_t)(f->e[i] - f->b[i]) + 2 &&
-			    memcmp(labels->v[j], f->b[i], (size_t)(f->e[i] - f->b[i])) == 0) {
-				rc = sim_error(err, SIM_EPARSE, "%s:%d:%d: duplicate marker '%.*s'", name, c->line,
-				               (int)(f->b[i] - c->lb) + 1,
-				               (int)(f->e[i] - f->b[i] > TOK_SHOW ? TOK_SHOW : f->e[i] - f->b[i]),
-				               f->b[i]);
-				return rc;
-			}
 		for (int a = 0; a < 3; a++) {
 			lab->len = 0;
 			sbuf_add(lab, f->b[i], (size_t)(f->e[i] - f->b[i]));

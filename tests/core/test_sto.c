@@ -29,6 +29,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "sim_int.h"
@@ -568,6 +569,203 @@ static void test_size_cap(void **state)
 	rm_dir(dir);
 }
 
+/* The duplicate checks sort the names (core/sto.c first_dup) where they
+ * compared each name with every earlier one (issue 24: 95,000 labels kept
+ * htatd's loop 21 s).  The references below are the old pairwise checks,
+ * kept here to prove the new ones give the same verdict and message on
+ * random label lines (empty labels, "time" in any case, many duplicates),
+ * random tables to write, and random .trc marker lines. */
+static unsigned long dup_rng = 12345;
+
+static unsigned dup_rand(unsigned n)
+{
+	dup_rng = dup_rng * 6364136223846793005UL + 1442695040888963407UL;
+	return (unsigned)((dup_rng >> 33) % n);
+}
+
+static const char *const dup_words[] = {"", "a", "b", "ab", "q", "q1", "time", "Time", "TIME", "x.y"};
+#define NWORDS (sizeof dup_words / sizeof dup_words[0])
+
+static bool ci_time(const char *w)
+{
+	return strlen(w) == 4 && (w[0] | 32) == 't' && (w[1] | 32) == 'i' && (w[2] | 32) == 'm' && (w[3] | 32) == 'e';
+}
+
+/* The old sto_labels on fields f[0..n) joined by sep at 1-based columns
+ * col[]: the message it gave ("" when the labels are good). */
+static void ref_sto_labels(const char *const *f, const int *col, int n, bool tabs, char *msg, size_t len)
+{
+	const char *stored[64];
+	msg[0] = '\0';
+	for (int j = 0; j < n; j++) {
+		if (f[j][0] == '\0') {
+			snprintf(msg, len, "x.sto:3:%d: empty column label (column %d)", col[j], j + 1);
+			return;
+		}
+		for (int i = 0; i < j; i++)
+			if (strcmp(stored[i], f[j]) == 0) {
+				snprintf(msg, len, "x.sto:3:%d: duplicate column label '%s'", col[j], f[j]);
+				return;
+			}
+		if (j == 0 && !ci_time(f[j])) {
+			snprintf(msg, len, "x.sto:3:%d: the first column must be 'time', got '%s'", col[j], f[j]);
+			return;
+		}
+		stored[j] = j == 0 ? "time" : f[j];
+	}
+	(void)tabs;
+}
+
+static void test_dup_labels_as_before(void **state)
+{
+	(void)state;
+	for (int it = 0; it < 20000; it++) {
+		bool tabs = dup_rand(4) != 0;
+		int n = 1 + (int)dup_rand(12);
+		const char *f[64];
+		int col[64];
+		char text[1024], msg[256], err[SIM_ERR_LEN] = "";
+		int pos = snprintf(text, sizeof text, "t\nendheader\n");
+		int lstart = pos;
+		for (int j = 0; j < n; j++) {
+			const char *w = dup_words[dup_rand(NWORDS)];
+			if (w[0] == '\0' && (!tabs || j == 0 || j == n - 1))
+				w = "a"; /* no empty token; the line is trimmed of its outer tabs */
+			if (j == 0 && dup_rand(3) != 0)
+				w = dup_words[6 + dup_rand(3)];
+			f[j] = w;
+			if (j > 0)
+				text[pos++] = tabs ? '\t' : ' ';
+			col[j] = pos - lstart + 1;
+			pos += snprintf(text + pos, sizeof text - (size_t)pos, "%s", w);
+		}
+		text[pos++] = '\n';
+		text[pos] = '\0';
+		ref_sto_labels(f, col, n, tabs, msg, sizeof msg);
+		struct sim_table *t = sim_sto_parse(text, (size_t)pos, "x.sto", err);
+		if (msg[0] == '\0') {
+			if (t == NULL)
+				fail_msg("case %d: refused '%s': %s", it, text, err);
+			sim_table_free(t);
+		} else {
+			if (t != NULL)
+				fail_msg("case %d: accepted '%s', expected %s", it, text, msg);
+			if (strstr(err, msg) == NULL)
+				fail_msg("case %d '%s': expected '%s', got '%s'", it, text, msg, err);
+		}
+	}
+	/* the writer: the first blank label, unless a duplicate comes before it */
+	for (int it = 0; it < 5000; it++) {
+		int n = 1 + (int)dup_rand(10);
+		const char *l[16];
+		char msg[256] = "", err[SIM_ERR_LEN] = "";
+		for (int j = 0; j < n; j++)
+			l[j] = j == 0 && dup_rand(4) != 0 ? "time" : dup_words[dup_rand(NWORDS)];
+		for (int j = 0; j < n && msg[0] == '\0'; j++) {
+			if (l[j][0] == '\0') {
+				snprintf(msg, sizeof msg, "labels[%d] '': empty or contains a blank", j);
+				break;
+			}
+			for (int i = 0; i < j; i++)
+				if (strcmp(l[i], l[j]) == 0) {
+					snprintf(msg, sizeof msg, "labels[%d] '%s': duplicate", j, l[j]);
+					break;
+				}
+		}
+		if (msg[0] == '\0' && strcmp(l[0], "time") != 0)
+			snprintf(msg, sizeof msg, "labels[0] must be 'time'");
+		if (msg[0] == '\0')
+			continue; /* a good table: written elsewhere */
+		struct sim_table *t = sim_table_new(n, 1, l);
+		assert_non_null(t);
+		int rc = sim_sto_write(t, "/nonexistent-htat-dir/x.sto", err);
+		sim_table_free(t);
+		if (rc != SIM_EINVAL || strstr(err, msg) == NULL)
+			fail_msg("write case %d: expected '%s', got %d '%s'", it, msg, rc, err);
+	}
+	/* .trc marker lines: the first marker named as an earlier one */
+	char dir[] = "/tmp/test_sto_dupXXXXXX", path[256];
+	assert_non_null(mkdtemp(dir));
+	snprintf(path, sizeof path, "%s/m.trc", dir);
+	for (int it = 0; it < 300; it++) {
+		int n = 1 + (int)dup_rand(6);
+		const char *m[16];
+		char text[1024], msg[256] = "", err[SIM_ERR_LEN] = "";
+		int pos = snprintf(text, sizeof text, "PathFileType\t4\nUnits\nmm\n");
+		int lstart = pos;
+		pos += snprintf(text + pos, sizeof text - (size_t)pos, "Frame#\tTime");
+		for (int j = 0; j < n; j++) {
+			m[j] = dup_words[1 + dup_rand(NWORDS - 1)];
+			int c = pos - lstart + 2;
+			pos += snprintf(text + pos, sizeof text - (size_t)pos, "\t%s\t\t", m[j]);
+			for (int i = 0; i < j && msg[0] == '\0'; i++)
+				if (strcmp(m[i], m[j]) == 0)
+					snprintf(msg, sizeof msg, ":4:%d: duplicate marker '%s'", c, m[j]);
+		}
+		pos += snprintf(text + pos, sizeof text - (size_t)pos, "\n\t");
+		for (int j = 0; j < n; j++)
+			pos += snprintf(text + pos, sizeof text - (size_t)pos, "\tX%d\tY%d\tZ%d", j + 1, j + 1, j + 1);
+		pos += snprintf(text + pos, sizeof text - (size_t)pos, "\n1\t0");
+		for (int j = 0; j < 3 * n; j++)
+			pos += snprintf(text + pos, sizeof text - (size_t)pos, "\t%d", j);
+		pos += snprintf(text + pos, sizeof text - (size_t)pos, "\n");
+		FILE *fp = fopen(path, "w");
+		assert_non_null(fp);
+		fputs(text, fp);
+		fclose(fp);
+		struct sim_table *t = sim_trc_read(path, err);
+		if (msg[0] == '\0') {
+			if (t == NULL)
+				fail_msg("trc case %d: refused: %s\n%s", it, err, text);
+			sim_table_free(t);
+		} else {
+			if (t != NULL)
+				fail_msg("trc case %d: accepted, expected %s\n%s", it, msg, text);
+			if (strstr(err, msg) == NULL)
+				fail_msg("trc case %d: expected '%s', got '%s'\n%s", it, msg, err, text);
+		}
+	}
+	unlink(path);
+	rmdir(dir);
+}
+
+/* 95,000 distinct labels and 60,000 with the last two equal: each checked
+ * in well under a second (the pairwise check took 21 s and 13.5 s). */
+static void test_many_labels_fast(void **state)
+{
+	(void)state;
+	for (int pass = 0; pass < 2; pass++) {
+		int n = pass == 0 ? 95000 : 60000;
+		size_t cap = (size_t)n * 12 + 64;
+		char *text = malloc(cap);
+		assert_non_null(text);
+		size_t pos = (size_t)snprintf(text, cap, "t\nendheader\ntime");
+		for (int j = 1; j < n; j++)
+			pos += (size_t)snprintf(text + pos, cap - pos, "\tc%d", pass == 1 && j == n - 1 ? j - 1 : j);
+		text[pos++] = '\n';
+		text[pos] = '\0';
+		struct timespec a, b;
+		char err[SIM_ERR_LEN] = "";
+		clock_gettime(CLOCK_MONOTONIC, &a);
+		struct sim_table *t = sim_sto_parse(text, pos, "x.sto", err);
+		clock_gettime(CLOCK_MONOTONIC, &b);
+		double s = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+		if (pass == 0) {
+			assert_non_null(t);
+			assert_int_equal(t->ncols, n);
+			sim_table_free(t);
+		} else {
+			assert_null(t);
+			char want[64];
+			snprintf(want, sizeof want, "duplicate column label 'c%d'", n - 2);
+			assert_non_null(strstr(err, want));
+		}
+		if (s > 1.0)
+			fail_msg("%d labels took %.2f s", n, s);
+		free(text);
+	}
+}
+
 /* A deterministic mutation run over a valid file: every result is a table
  * or NULL with a SIM_E* errno, never a crash (run under the sanitizers by
  * make SANITIZE=address,undefined test). */
@@ -629,12 +827,20 @@ int main(void)
 {
 	static char skip1[256], skip2[256];
 	struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_table_basics),   cmocka_unit_test(test_round_trip),
-		cmocka_unit_test(test_write_errors),   cmocka_unit_test(test_crlf_fixture),
-		cmocka_unit_test(test_trc_fixture),    cmocka_unit_test(test_malformed_sto),
-		cmocka_unit_test(test_accepted_variants), cmocka_unit_test(test_malformed_trc),
-		cmocka_unit_test(test_size_cap),       cmocka_unit_test(test_mutations),
-		cmocka_unit_test(test_real_mot),       cmocka_unit_test(test_real_trc),
+	    cmocka_unit_test(test_table_basics),
+	    cmocka_unit_test(test_round_trip),
+	    cmocka_unit_test(test_write_errors),
+	    cmocka_unit_test(test_crlf_fixture),
+	    cmocka_unit_test(test_trc_fixture),
+	    cmocka_unit_test(test_malformed_sto),
+	    cmocka_unit_test(test_accepted_variants),
+	    cmocka_unit_test(test_malformed_trc),
+	    cmocka_unit_test(test_size_cap),
+	    cmocka_unit_test(test_mutations),
+	    cmocka_unit_test(test_dup_labels_as_before),
+	    cmocka_unit_test(test_many_labels_fast),
+	    cmocka_unit_test(test_real_mot),
+	    cmocka_unit_test(test_real_trc),
 	};
 	const size_t nt = sizeof tests / sizeof tests[0];
 	if (access(WALK_MOT, R_OK) != 0 || access(RUN_MOT, R_OK) != 0) {
