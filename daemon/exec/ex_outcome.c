@@ -5,11 +5,17 @@
  * stderr.log) becomes either a result to import (summary + struct
  * q_series + the files it keeps) or an error object saying why the
  * run failed.  Everything read here was written by the run and is input:
- * it is checked, never asserted.  Nothing here waits for, signals or
- * forks a process, touches the database or HTTP, knows which executor ran
- * the run, or keeps state between calls.
+ * it is checked, never asserted.  It runs on htatd's event loop, so every
+ * file is opened O_NONBLOCK|O_NOFOLLOW (a FIFO left by a worker must not
+ * block the open, a symbolic link is not followed), must be a regular file
+ * (fstat) and is read only up to its limit; summary.json must hold every
+ * key metric of core's table (metric.h), so that "{}" is no done run.
+ * Nothing here waits for, signals or forks a process, touches the
+ * database or HTTP, knows which executor ran the run, or keeps state
+ * between calls.
  */
 #include "ex_int.h"
+#include "metric.h"
 #include "q.h"
 
 #include <errno.h>
@@ -34,7 +40,10 @@
 #define EX_HEAD_LEN 16384
 /* The longest series.csv read (1 GiB). */
 #define EX_SERIES_MAX ((size_t)1 << 30)
-
+/* The longest summary.json read (a real one is about 2 kB). */
+#define EX_SUMMARY_MAX ((size_t)1 << 20)
+/* How every output of a run is opened: never blocking, never through a link. */
+#define EX_OPEN_FLAGS (O_RDONLY | O_CLOEXEC | O_NOFOLLOW | O_NONBLOCK)
 
 /* dir + "/" + name into buf; 0, or -ENAMETOOLONG. */
 static int path_in(char *buf, size_t size, const char *dir, const char *name)
@@ -48,9 +57,9 @@ static int path_in(char *buf, size_t size, const char *dir, const char *name)
  * *cut = 1 when the text starts inside the file, or -errno. */
 static int read_part(const char *path, size_t max, int from_end, char **out, size_t *len, int *cut)
 {
-	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+	int fd = open(path, EX_OPEN_FLAGS);
 	if (fd < 0)
-		return -errno;
+		return errno == ELOOP ? -EINVAL : -errno; /* a symbolic link: not a regular file */
 	struct stat st;
 	int rc = fstat(fd, &st) != 0 ? -errno : !S_ISREG(st.st_mode) ? -EINVAL : 0;
 	if (rc != 0) {
@@ -229,6 +238,40 @@ static void signal_name(int sig, char *buf, size_t size)
 		buf[0] = '\0';
 }
 
+/* 0 when summary s has every key metric of core's table (metric.h) with a
+ * value of its type (a mission's metrics only in a mission's summary, so
+ * not asked for), else -EINVAL with msg naming the ones missing. */
+static int summary_complete(const json_t *s, char *msg)
+{
+	char names[160];
+	size_t len = 0;
+	int missing = 0, full = 0;
+	names[0] = '\0';
+	for (int i = 0; i < sim_metric_count(); i++) {
+		const struct sim_metric *m = sim_metric_at(i);
+		if (!m->key || m->mission)
+			continue;
+		const json_t *v = json_object_get(s, m->name);
+		int good = m->type == SIM_METRIC_STRING ? json_is_string(v)
+		           : m->type == SIM_METRIC_INT  ? json_is_integer(v)
+		                                        : json_is_number(v);
+		if (good)
+			continue;
+		size_t n = strlen(m->name) + (missing ? 2 : 0);
+		if (!full && len + n + 5 < sizeof names)
+			len += (size_t)snprintf(names + len, sizeof names - len, "%s%s", missing ? ", " : "", m->name);
+		else if (!full) {
+			len += (size_t)snprintf(names + len, sizeof names - len, ", ...");
+			full = 1;
+		}
+		missing++;
+	}
+	if (missing == 0)
+		return 0;
+	return ex__fail(msg, -EINVAL, "out/summary.json: %d key metric%s of core's table missing or not %s: %s",
+	                missing, missing == 1 ? "" : "s", missing == 1 ? "a value" : "values", names);
+}
+
 /* Load and check the results of a run that exited 0.  0 and both filled,
  * or -errno with msg saying what is wrong. */
 static int load_results(const char *dir, json_t **summary, struct q_series **series, char *msg)
@@ -236,13 +279,30 @@ static int load_results(const char *dir, json_t **summary, struct q_series **ser
 	char path[PATH_MAX];
 	if (path_in(path, sizeof path, dir, "out/summary.json") != 0)
 		return ex__fail(msg, -ENAMETOOLONG, "%s: path too long", dir);
+	char *text;
+	size_t tlen;
+	int cut;
+	int rrc = read_part(path, EX_SUMMARY_MAX + 1, 0, &text, &tlen, &cut);
+	if (rrc == -EINVAL)
+		return ex__fail(msg, rrc, "out/summary.json: not a regular file");
+	if (rrc != 0)
+		return ex__fail(msg, rrc == -ENOMEM ? rrc : -EIO, "out/summary.json: %s", strerror(-rrc));
+	if (tlen > EX_SUMMARY_MAX) {
+		free(text);
+		return ex__fail(msg, -EINVAL, "out/summary.json: larger than %zu MiB", EX_SUMMARY_MAX >> 20);
+	}
 	json_error_t je;
-	json_t *s = json_load_file(path, JSON_REJECT_DUPLICATES, &je);
+	json_t *s = json_loadb(text, tlen, JSON_REJECT_DUPLICATES, &je);
+	free(text);
 	if (s == NULL)
 		return ex__fail(msg, -EINVAL, "out/summary.json: %s", je.text);
 	if (!json_is_object(s)) {
 		json_decref(s);
 		return ex__fail(msg, -EINVAL, "out/summary.json: not a JSON object");
+	}
+	if (summary_complete(s, msg) != 0) {
+		json_decref(s);
+		return -EINVAL;
 	}
 	char serr[BASE_ERR_LEN];
 	struct q_series *q = NULL;
@@ -521,6 +581,8 @@ int ex_series_load(const char *path, struct q_series **out, char *err)
 	int rc = read_part(path, EX_SERIES_MAX, 0, &buf, &len, &cut);
 	if (rc == -ENOMEM)
 		return ex__fail(err, rc, "%s: out of memory", path);
+	if (rc == -EINVAL)
+		return ex__fail(err, -EIO, "%s: not a regular file", path);
 	if (rc != 0)
 		return ex__fail(err, -EIO, "%s: %s", path, strerror(-rc));
 	if (len == EX_SERIES_MAX) {
@@ -868,7 +930,9 @@ int ex_series_bin_load(const char *path, struct q_series **out, char *err)
 	if (path == NULL || out == NULL)
 		return ex__fail(err, -EINVAL, "ex_series_bin_load: NULL argument");
 	*out = NULL;
-	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+	int fd = open(path, EX_OPEN_FLAGS);
+	if (fd < 0 && errno == ELOOP)
+		return ex__fail(err, -EIO, "%s: not a regular file (a symbolic link)", path);
 	if (fd < 0)
 		return ex__fail(err, errno == ENOENT ? -ENOENT : -EIO, "%s: %s", path, strerror(errno));
 	struct stat st;

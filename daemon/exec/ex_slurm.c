@@ -990,7 +990,7 @@ int ex_slurm_progress(const char *run_dir, double *p)
 	int n = snprintf(path, sizeof path, "%s/progress", run_dir);
 	if (n < 0 || n >= (int)sizeof path)
 		return -ENAMETOOLONG;
-	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NOFOLLOW | O_NONBLOCK); /* a FIFO must not block the loop */
 	if (fd < 0)
 		return errno == ENOENT ? 0 : -errno;
 	struct stat st;

@@ -21,6 +21,7 @@
 #include <cmocka.h>
 
 #include "slurp.h"
+#include "summary_ok.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -305,7 +306,7 @@ static void test_outcome(void **state)
 	assert_int_equal(mkdir(dir, 0700), 0);
 	assert_int_equal(mkdir(p, 0700), 0);
 	snprintf(p, sizeof p, "%s/out/summary.json", dir);
-	put(p, "{\"a\": 1}\n", 9);
+	summary_put(p, summary_ok(1));
 	snprintf(p, sizeof p, "%s/out/series.csv", dir);
 	put(p, "time_s,b_N\n0,1\n", 15);
 	struct bin o;

@@ -17,6 +17,7 @@
 #include <cmocka.h>
 
 #include "slurp.h"
+#include "summary_ok.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -170,6 +171,10 @@ static int group_setup(void **state)
 	/* Orphaned grandchildren of the workers come to us, so we can see how they ended. */
 	if (prctl(PR_SET_CHILD_SUBREAPER, 1) != 0)
 		return -1;
+	/* the fake workers copy a summary with every metric (summary_ok.h) */
+	char path[PATH_MAX];
+	summary_put(at(fx, "summary-ok.json", path), summary_ok(12.5));
+	setenv("HTAT_TEST_SUMMARY", path, 1);
 	*state = fx;
 	return 0;
 }
@@ -200,7 +205,7 @@ static void test_spawn_progress_and_results(void **state)
 	    "printf 'ess 0.5\\nnot progress\\nprogress 1.5\\nprogress -0.1\\nprogress 0.7x\\nprogress \\n' >&3\n"
 	    "printf 'progress 0.75\\n' >&3\n"
 	    "mkdir out\n"
-	    "printf '{\"t1c7_impulse_Ns\": 12.5}\\n' > out/summary.json\n"
+	    "cp \"$HTAT_TEST_SUMMARY\" out/summary.json\n"
 	    "printf 'time_s,a_rad,b_N\\n0,0.1,5\\n0.5,0.2,6\\n' > out/series.csv\n"
 	    "echo 'a line on stderr' >&2\n"
 	    "exit 0";
@@ -618,7 +623,7 @@ static void test_bad_results(void **state)
 	ex_worker_free(w);
 
 	w = start(*state, "ragged",
-	          "mkdir out\necho '{}' > out/summary.json\n"
+	          "mkdir out\ncp \"$HTAT_TEST_SUMMARY\" out/summary.json\n"
 	          "printf 'time_s,a_N\\n0,1\\n1\\n' > out/series.csv\nexit 0",
 	          NULL, dir);
 	drain(w);
@@ -927,7 +932,7 @@ static void test_executor_local(void **state)
 	struct ex_executor *x = local_executor(fx, "ex-good",
 	                                       "[ \"$HTAT_MODELS\" = /models/x ] || exit 4\n"
 	                                       "echo 'progress 0.5' >&3\nsleep 0.2\necho 'progress 1' >&3\n"
-	                                       "mkdir out\necho '{\"a\": 1}' > out/summary.json\n"
+	                                       "mkdir out\ncp \"$HTAT_TEST_SUMMARY\" out/summary.json\n"
 	                                       "printf 'time_s,b_N\\n0,1\\n' > out/series.csv\nexit 0",
 	                                       0);
 	assert_int_equal(ex_detached(x), 0);
@@ -960,7 +965,7 @@ static void test_executor_local(void **state)
 	assert_int_equal(ev.out.ok, 1);
 	assert_int_equal(ev.out.requeue, 0);
 	assert_null(ev.out.error);
-	assert_int_equal(json_integer_value(json_object_get(ev.out.summary, "a")), 1);
+	assert_true(json_real_value(json_object_get(ev.out.summary, "t1c7_impulse_Ns")) == 12.5);
 	assert_int_equal(ev.out.series->nrows, 1);
 	ex_outcome_clear(&ev.out);
 	assert_null(ev.out.summary);
@@ -1052,7 +1057,7 @@ static void test_outcome_files(void **state)
 	snprintf(path, sizeof path, "%s/out", dir);
 	assert_int_equal(mkdir(path, 0700), 0);
 	snprintf(path, sizeof path, "%s/out/summary.json", dir);
-	put(path, "{\"t1c7_impulse_Ns\": 1}", 22);
+	summary_put(path, summary_ok(1));
 	snprintf(path, sizeof path, "%s/out/series.csv", dir);
 	put(path, "time_s,a_rad\n0,1\n", 17);
 
@@ -1110,6 +1115,101 @@ static void test_outcome_files(void **state)
 	free(xml);
 }
 
+/* What a worker leaves as its outputs is input read on htatd's loop
+ * (issue 24): a FIFO is refused at once instead of blocking the open, a
+ * symbolic link is not followed, a 2 MiB summary.json is refused unread,
+ * and a summary without the key metrics of core's table ("{}", one metric
+ * of the wrong type) is no done run, its message naming what is missing. */
+static void test_hostile_outputs(void **state)
+{
+	const struct fx *fx = *state;
+	static const char *const outs[] = {"summary.json", "series.bin", "series.csv", "timeline.csv", "model.osim"};
+	char dir[PATH_MAX], path[PATH_MAX + 32], other[PATH_MAX + 32];
+	for (int kind = 0; kind < 2; kind++) { /* 0: a FIFO, 1: a link to a good file */
+		for (size_t i = 0; i < sizeof outs / sizeof outs[0]; i++) {
+			char name[64];
+			snprintf(name, sizeof name, "hostile-%d-%zu", kind, i);
+			at(fx, name, dir);
+			assert_int_equal(mkdir(dir, 0700), 0);
+			snprintf(path, sizeof path, "%s/out", dir);
+			assert_int_equal(mkdir(path, 0700), 0);
+			snprintf(path, sizeof path, "%s/out/summary.json", dir);
+			summary_put(path, summary_ok(1));
+			snprintf(path, sizeof path, "%s/out/series.csv", dir);
+			put(path, "time_s,a_rad\n0,1\n", 17);
+			snprintf(path, sizeof path, "%s/out/%s", dir, outs[i]);
+			unlink(path);
+			if (kind == 0) {
+				assert_int_equal(mkfifo(path, 0600), 0);
+			} else {
+				snprintf(other, sizeof other, "%s/good-%s", dir, outs[i]);
+				if (i == 0)
+					summary_put(other, summary_ok(1));
+				else
+					put(other, "time_s,a_rad\n0,1\n", 17);
+				assert_int_equal(symlink(other, path), 0);
+			}
+			struct ex_outcome o;
+			alarm(10); /* a blocking open would hang here */
+			ex_outcome_from_dir(dir, W_EXITCODE(0, 0), &o);
+			alarm(0);
+			if (o.ok)
+				fail_msg("out/%s as a %s: taken as a done run", outs[i],
+				         kind ? "symbolic link" : "FIFO");
+			assert_string_equal(str(o.error, "reason"), "bad_results");
+			const char *msg = str(o.error, "message");
+			if (strstr(msg, outs[i]) == NULL || strstr(msg, "not a regular file") == NULL)
+				fail_msg("out/%s as a %s: message '%s'", outs[i], kind ? "symbolic link" : "FIFO", msg);
+			ex_outcome_clear(&o);
+		}
+	}
+
+	at(fx, "hostile-summary", dir);
+	assert_int_equal(mkdir(dir, 0700), 0);
+	snprintf(path, sizeof path, "%s/out", dir);
+	assert_int_equal(mkdir(path, 0700), 0);
+	snprintf(path, sizeof path, "%s/out/series.csv", dir);
+	put(path, "time_s,a_rad\n0,1\n", 17);
+	snprintf(path, sizeof path, "%s/out/summary.json", dir);
+	size_t big = (size_t)2 << 20;
+	char *huge = malloc(big);
+	assert_non_null(huge);
+	memset(huge, ' ', big);
+	huge[0] = '{';
+	huge[big - 1] = '}';
+	put(path, huge, big);
+	free(huge);
+	struct ex_outcome o;
+	ex_outcome_from_dir(dir, W_EXITCODE(0, 0), &o);
+	assert_false(o.ok);
+	assert_non_null(strstr(str(o.error, "message"), "out/summary.json: larger than 1 MiB"));
+	ex_outcome_clear(&o);
+
+	put(path, "{}", 2);
+	ex_outcome_from_dir(dir, W_EXITCODE(0, 0), &o);
+	assert_false(o.ok);
+	assert_string_equal(str(o.error, "reason"), "bad_results");
+	const char *msg = str(o.error, "message");
+	if (strstr(msg, "key metrics of core's table missing") == NULL || strstr(msg, "t1c7_impulse_Ns") == NULL)
+		fail_msg("{}: message '%s'", msg);
+	ex_outcome_clear(&o);
+
+	json_t *s = summary_ok(1);
+	json_object_set_new(s, "t1c7_peak_N", json_string("high"));
+	summary_put(path, s);
+	ex_outcome_from_dir(dir, W_EXITCODE(0, 0), &o);
+	assert_false(o.ok);
+	msg = str(o.error, "message");
+	if (strstr(msg, "1 key metric of core's table missing or not a value: t1c7_peak_N") == NULL)
+		fail_msg("a string t1c7_peak_N: message '%s'", msg);
+	ex_outcome_clear(&o);
+
+	summary_put(path, summary_ok(1));
+	ex_outcome_from_dir(dir, W_EXITCODE(0, 0), &o);
+	assert_true(o.ok);
+	ex_outcome_clear(&o);
+}
+
 int main(void)
 {
 	struct CMUnitTest tests[] = {
@@ -1135,6 +1235,7 @@ int main(void)
 	    cmocka_unit_test(test_executor_stop),
 	    cmocka_unit_test(test_executor_cpu_limit),
 	    cmocka_unit_test(test_outcome_files),
+	    cmocka_unit_test(test_hostile_outputs),
 	    cmocka_unit_test(test_real_sim),
 	};
 	const char *sim = getenv("HTAT_SIM");

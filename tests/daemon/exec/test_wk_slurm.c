@@ -25,6 +25,7 @@
 #include <cmocka.h>
 
 #include "slurp.h"
+#include "summary_ok.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -773,7 +774,11 @@ static void test_executor_slurm(void **state)
 	canned(fx, "squeue.out", "");
 	canned(fx, "scontrol.job.500", "JobId=500 JobName=htat-1 JobState=COMPLETED Reason=None ExitCode=0:0\n");
 	assert_int_equal(mkdir(in(dir, "out", p), 0700), 0);
-	put(in(p, "summary.json", q), "{\"a\": 2}");
+	{
+		json_t *sum = summary_ok(1);
+		json_object_set_new(sum, "a", json_integer(2));
+		summary_put(in(p, "summary.json", q), sum);
+	}
 	put(in(p, "series.csv", q), "time_s,b_N\n0,1\n0.1,2\n");
 	put(in(dir, "progress", p), "progress 0.5\nprogress 1\n");
 	assert_int_equal(event_at(x, t + 4, &ev), 1);
