@@ -65,6 +65,13 @@ int base_mkdir_p(const char *path, mode_t mode);
  * link is removed, never what it points to) or crossing into another file
  * system: 0, or -errno (-ENOENT when dir does not exist). */
 int base_remove_dir(const char *dir);
+/* The same off the caller's thread: dir is renamed at once to a hidden
+ * sibling (".rm.NAME.PID.N", so that dir may be made again right away) and
+ * removed by a detached thread, all signals blocked in it; a big file a
+ * worker left (unlinking 200 MB takes 0.16 s) no longer holds htatd's event
+ * loop.  Where the rename or the thread fails, removed here.  0, or -errno
+ * of the rename or of base_remove_dir. */
+int base_remove_dir_bg(const char *dir);
 /* Write text to path (created 0600, truncated, no symlink followed): 0 or
  * -errno. */
 int base_write_text(const char *path, const char *text);

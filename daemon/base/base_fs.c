@@ -1,15 +1,18 @@
 /*
  * base_fs.c -- directories and files for htatd's layers: mkdir -p, writing
- * a small file, removing a run directory.
+ * a small file, removing a run directory (here or in a thread of its own).
  *
  * Plain POSIX calls with -errno results; nothing here logs or allocates
- * beyond the call.
+ * beyond the call, but for the path a removing thread owns.
  */
 #include <errno.h>
 #include <fcntl.h>
 #include <ftw.h>
 #include <limits.h>
+#include <pthread.h>
+#include <signal.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -107,6 +110,51 @@ int base_remove_dir(const char *dir)
 			return -rc;
 	}
 	return -ENOTEMPTY;
+}
+
+/* The removing thread of base_remove_dir_bg: it owns arg (the path). */
+static void *remove_thread(void *arg)
+{
+	base_remove_dir(arg);
+	free(arg);
+	return NULL;
+}
+
+int base_remove_dir_bg(const char *dir)
+{
+	static unsigned long n;
+	if (dir == NULL || dir[0] == '\0' || strcmp(dir, "/") == 0)
+		return -EINVAL;
+	const char *slash = strrchr(dir, '/');
+	size_t head = slash ? (size_t)(slash - dir) + 1 : 0;
+	char gone[PATH_MAX];
+	int len = snprintf(gone, sizeof gone, "%.*s.rm.%s.%ld.%lu", (int)head, dir, dir + head, (long)getpid(), ++n);
+	if (len < 0 || (size_t)len >= sizeof gone)
+		return base_remove_dir(dir);
+	if (rename(dir, gone) != 0)
+		return errno == ENOENT ? -ENOENT : base_remove_dir(dir);
+	char *path = strdup(gone);
+	if (path == NULL)
+		return base_remove_dir(gone);
+	pthread_attr_t attr;
+	sigset_t all, old;
+	sigfillset(&all);
+	int rc = pthread_attr_init(&attr);
+	if (rc == 0) {
+		pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+		/* the thread is born with every signal blocked: they stay the loop's */
+		pthread_sigmask(SIG_SETMASK, &all, &old);
+		pthread_t t;
+		rc = pthread_create(&t, &attr, remove_thread, path);
+		pthread_sigmask(SIG_SETMASK, &old, NULL);
+		pthread_attr_destroy(&attr);
+	}
+	if (rc != 0) {
+		rc = base_remove_dir(path);
+		free(path);
+		return rc;
+	}
+	return 0;
 }
 
 /* The lock of path (base.h). */

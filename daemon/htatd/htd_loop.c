@@ -358,7 +358,7 @@ static void end_run(struct htd_state *st, int idx, struct ex_outcome *o)
 		api_observe_run(st->api, state, base_mono_s() - l->started);
 	ex_outcome_clear(o);
 	if (!st->cfg.keep_run_dirs && rc == 0)
-		base_remove_dir(l->dir);
+		base_remove_dir_bg(l->dir); /* off the loop: a worker may have left 200 MB */
 	ex_run_free(l->run);
 	st->live[idx] = st->live[--st->nlive];
 	api_changed(st->api);
