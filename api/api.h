@@ -69,11 +69,15 @@ struct api_hooks {
  * runs, backups).  Ordered: a higher role may do what a lower one may. */
 enum api_role { API_ROLE_NONE = 0, API_ROLE_READ, API_ROLE_SUBMIT, API_ROLE_ADMIN };
 
+/* The highest priority of a run ("priority" 0 to 9, higher runs first). */
+#define API_MAX_PRIORITY 9
+
 /* A token's quotas (the defaults come from the config). */
 struct api_quota {
 	int64_t max_queued; /* most runs queued or running at once */
 	double rate;        /* requests per second (token bucket refill); 0 = no limit */
 	double burst;       /* requests in the bucket when full */
+	int max_priority;   /* the highest "priority" its submissions may give (0 to 9) */
 };
 
 struct api_auth; /* opaque: the tokens (api_auth.c) */
@@ -81,9 +85,10 @@ struct api_auth; /* opaque: the tokens (api_auth.c) */
 /* "read", "submit", "admin" ("none" otherwise); static. */
 const char *api_role_name(enum api_role r);
 /* The tokens of the tokens file (lines "name role sha256-hex [max_queued=N]
- * [rate=R] [burst=B]", # comments; NULL or "" = no file) plus single (a
- * token itself, NULL = none) as an admin named "default", the quotas not
- * given on a line from defaults.  A new table (api_auth_free), or NULL
+ * [rate=R] [burst=B] [max_priority=P]", # comments; NULL or "" = no file)
+ * plus single (a token itself, NULL = none) as an admin named "default",
+ * the quotas not given on a line from defaults (an admin's max_priority
+ * from none: 9).  A new table (api_auth_free), or NULL
  * with err naming the file and the line. */
 struct api_auth *api_auth_load(const char *tokens_file, const char *single, const struct api_quota *defaults,
 			       char *err);

@@ -102,7 +102,7 @@ static int name_ok(const char *s)
 	return 1;
 }
 
-/* "max_queued=N", "rate=R", "burst=B" of one line into q. */
+/* "max_queued=N", "rate=R", "burst=B", "max_priority=P" of one line into q. */
 static int parse_option(const char *opt, struct api_quota *q, char *what, size_t whatlen)
 {
 	const char *eq = strchr(opt, '=');
@@ -119,11 +119,15 @@ static int parse_option(const char *opt, struct api_quota *q, char *what, size_t
 		q->rate = v;
 	else if (strncmp(opt, "burst=", 6) == 0 && v >= 1 && v <= 1e6)
 		q->burst = v;
+	else if (strncmp(opt, "max_priority=", 13) == 0 && v == floor(v) && v <= API_MAX_PRIORITY)
+		q->max_priority = (int)v;
 	else
 		goto bad;
 	return 0;
 bad:
-	snprintf(what, whatlen, "'%.40s' is not max_queued=N, rate=R or burst=B (N, R, B >= 0, burst >= 1)", opt);
+	snprintf(what, whatlen,
+	         "'%.40s' is not max_queued=N, rate=R, burst=B or max_priority=P (N, R, B >= 0, burst >= 1, P 0 to %d)",
+	         opt, API_MAX_PRIORITY);
 	return -EINVAL;
 }
 
@@ -133,7 +137,8 @@ static int parse_line(char *line, const struct api_quota *defaults, struct api_t
 	char *save = NULL, *f[3];
 	for (int i = 0; i < 3; i++)
 		if (!(f[i] = strtok_r(i ? NULL : line, " \t", &save))) {
-			snprintf(why, whylen, "expected 'name role sha256-hex [max_queued=N] [rate=R] [burst=B]'");
+			snprintf(why, whylen,
+			         "expected 'name role sha256-hex [max_queued=N] [rate=R] [burst=B] [max_priority=P]'");
 			return -EINVAL;
 		}
 	memset(t, 0, sizeof *t);
@@ -153,6 +158,8 @@ static int parse_line(char *line, const struct api_quota *defaults, struct api_t
 		return -EINVAL;
 	}
 	t->quota = *defaults;
+	if (t->role == API_ROLE_ADMIN)
+		t->quota.max_priority = API_MAX_PRIORITY; /* the config's ceiling is for the others */
 	for (char *o; (o = strtok_r(NULL, " \t", &save));) {
 		char what[128];
 		if (parse_option(o, &t->quota, what, sizeof what) != 0) {
@@ -201,6 +208,13 @@ static int load_file(struct api_auth *a, const char *path, const struct api_quot
 	double now = base_mono_s();
 	while (rc == 0 && fgets(line, sizeof line, f)) {
 		n++;
+		if (!strchr(line, '\n') && !feof(f)) {
+			/* not split into two lines, the second's error naming the wrong line */
+			snprintf(err, BASE_ERR_LEN, "tokens_file %s:%d: longer than %zu characters", path, n,
+			         sizeof line - 2);
+			rc = -EINVAL;
+			break;
+		}
 		char *hash = strchr(line, '#');
 		if (hash)
 			*hash = '\0';
@@ -235,6 +249,7 @@ struct api_auth *api_auth_load(const char *tokens_file, const char *single, cons
 	}
 	if (single) {
 		struct api_token t = {.role = API_ROLE_ADMIN, .quota = *defaults};
+		t.quota.max_priority = API_MAX_PRIORITY;
 		char why[200];
 		snprintf(t.name, sizeof t.name, "default");
 		if (sha256(single, strlen(single), t.digest) != 0) {

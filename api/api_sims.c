@@ -21,7 +21,6 @@
 #include "base.h"
 #include "sim.h"
 
-#define MAX_PRIORITY 9
 #define DEFAULT_PRIORITY 5
 
 /* One checked setup, ready for q_submit. */
@@ -69,12 +68,20 @@ static int parse_priority(struct api_req *r, json_t *body, int *prio, int *rv)
 	*prio = DEFAULT_PRIORITY;
 	if (!p)
 		return 0;
-	if (!json_is_integer(p) || json_integer_value(p) < 0 || json_integer_value(p) > MAX_PRIORITY) {
+	if (!json_is_integer(p) || json_integer_value(p) < 0 || json_integer_value(p) > API_MAX_PRIORITY) {
 		*rv = api_problem(r, 400, "priority", "priority: must be an integer from 0 to %d (higher runs first)",
-				  MAX_PRIORITY);
+		                  API_MAX_PRIORITY);
 		return -1;
 	}
 	*prio = (int)json_integer_value(p);
+	/* the token's ceiling (config max_priority, a tokens line's
+	 * max_priority=): one user's runs must not jump every other's */
+	if (r->who[0] && *prio > r->quota.max_priority) {
+		*rv =
+		    api_problem(r, 403, "priority", "priority: token %s may give at most %d (its max_priority), not %d",
+		                r->who, r->quota.max_priority, *prio);
+		return -1;
+	}
 	json_object_del(body, "priority");
 	return 0;
 }
@@ -163,25 +170,31 @@ static int submit(struct api_req *r, struct checked *c, size_t n, int prio, cons
 	return api__reply_created(r, location, text, len, 0);
 }
 
-/* Idempotency-Key: replay, conflict or go on (returns 1 when replied). */
+/* Idempotency-Key: replay, conflict or go on (returns 1 when replied).
+ * A key belongs to the token that sent it: *key is the stored form
+ * "who:key" (r->idem; a token's name has no ':'), so that another token's
+ * request with the same key neither replays nor learns of it (issue 24). */
 static int idempotency(struct api_req *r, const char **key, char body_hash[17], int *rv)
 {
-	*key = api_header(r, "Idempotency-Key");
+	const char *given = api_header(r, "Idempotency-Key");
+	*key = NULL;
 	snprintf(body_hash, 17, "%016llx",
 		 sim_hash64(r->body ? r->body : "", r->len, SIM_HASH64_INIT) ^ sim_hash64(r->url, strlen(r->url), 0));
-	if (!*key)
+	if (!given)
 		return 0;
-	size_t kl = strlen(*key);
+	size_t kl = strlen(given);
 	if (kl == 0 || kl > 200) {
 		*rv = api_problem(r, 400, "Idempotency-Key", "Idempotency-Key: must be 1 to 200 characters");
 		return 1;
 	}
+	snprintf(r->idem, sizeof r->idem, "%s:%s", r->who, given);
+	*key = r->idem;
 	int status = 0;
 	char *resp = NULL, err[BASE_ERR_LEN] = "";
 	int rc = q_idem_get(r->s->q, *key, body_hash, &status, &resp, err);
 	if (rc == Q_ECONFLICT) {
 		*rv = api_problem(r, 422, "Idempotency-Key",
-				  "Idempotency-Key '%.64s' was used before with a different request", *key);
+		                  "Idempotency-Key '%.64s' was used before with a different request", given);
 		return 1;
 	}
 	if (rc < 0) {
@@ -514,6 +527,20 @@ int api_sim_retry(struct api_req *r)
 	if (!mine)
 		return api_problem(r, 403, NULL, "run %" PRId64 " was submitted by another token: only an admin may "
 						 "retry it", r->id);
+	/* a retry queues the run again: the token's max_queued holds here as on
+	 * a submission (issue 24: cancel then retry took 50 queued to 150) */
+	int64_t active = 0;
+	if (r->who[0] && r->quota.max_queued > 0 && (strcmp(state, "failed") == 0 || strcmp(state, "canceled") == 0)) {
+		if ((rc = q_active_count(r->s->q, r->who, &active, err)) != 0)
+			return api_q_error(r, rc, err);
+		if (active + 1 > r->quota.max_queued) {
+			r->retry_after = 60;
+			return api_problem(r, 429, NULL,
+			                   "token %s: retrying run %" PRId64 " would pass its max_queued of %" PRId64
+			                   " (%" PRId64 " queued or running now): it stays %s",
+			                   r->who, r->id, r->quota.max_queued, active, state);
+		}
+	}
 	rc = q_retry(r->s->q, r->id, err);
 	if (rc == Q_ESTATE)
 		return api_problem(r, 409, "state", "run %" PRId64 " is %s: only failed or canceled runs can be retried",

@@ -29,35 +29,36 @@
 static void usage(FILE *f)
 {
 	fprintf(f, "usage: htatd [--state-dir DIR] [--listen ADDR:PORT] [--workers N] [--config FILE]\n"
-		   "             [--port-file FILE] [--token-file FILE] [--log-level LEVEL]\n"
-		   "             [--models-dir DIR] [--static-dir DIR] [--sim PATH]\n"
-		   "             [--tokens-file FILE] [--tls-cert FILE --tls-key FILE] [--allow-plain-http]\n"
-		   "       htatd --backup FILE|DIR [--state-dir DIR]\n"
-		   "       htatd --restore FILE [--state-dir DIR]\n"
-		   "\n"
-		   "The HTAT daemon: a queue of neck-loading simulations on SQLite, worker\n"
-		   "processes, and the HTTP/JSON API and web page.\n"
-		   "\n"
-		   "  --state-dir DIR    database (htatd.db) and run directories (default ./var)\n"
-		   "  --listen ADDR:PORT numeric address and port (default 127.0.0.1:8080; port 0 = any free)\n"
-		   "  --workers N        runs at once (default: the number of CPUs)\n"
-		   "  --config FILE      key = value settings (see systemd/htatd.conf.example)\n"
-		   "  --port-file FILE   write the bound port there once listening\n"
-		   "  --token-file FILE  one bearer token (an admin named \"default\") required on\n"
-		   "                     every request but /healthz\n"
-		   "  --tokens-file FILE tokens with roles: lines \"name read|submit|admin SHA256\n"
-		   "                     [max_queued=N] [rate=R] [burst=B]\"; re-read on SIGHUP.\n"
-		   "                     A token (either file) is mandatory when ADDR is not loopback\n"
-		   "  --tls-cert FILE    PEM certificate: serve HTTPS only (with --tls-key)\n"
-		   "  --tls-key FILE     its PEM private key (relative: in $CREDENTIALS_DIRECTORY)\n"
-		   "  --allow-plain-http let a non-loopback ADDR serve plain HTTP without TLS\n"
-		   "  --backup FILE|DIR  copy the state directory's database (while htatd serves it)\n"
-		   "  --restore FILE     check FILE and make it the state directory's database\n"
-		   "                     (refused while an htatd runs on it)\n"
-		   "  --log-level LEVEL  error, warn, info (default) or debug\n"
-		   "  --models-dir DIR   models (default: the built-in path)\n"
-		   "  --static-dir DIR   the web page's files\n"
-		   "  --sim PATH         the htat-sim executable (default: beside htatd)\n");
+	           "             [--port-file FILE] [--token-file FILE] [--log-level LEVEL]\n"
+	           "             [--models-dir DIR] [--static-dir DIR] [--sim PATH]\n"
+	           "             [--tokens-file FILE] [--tls-cert FILE --tls-key FILE] [--allow-plain-http]\n"
+	           "       htatd --backup FILE|DIR [--state-dir DIR]\n"
+	           "       htatd --restore FILE [--state-dir DIR]\n"
+	           "\n"
+	           "The HTAT daemon: a queue of neck-loading simulations on SQLite, worker\n"
+	           "processes, and the HTTP/JSON API and web page.\n"
+	           "\n"
+	           "  --state-dir DIR    database (htatd.db) and run directories (default ./var)\n"
+	           "  --listen ADDR:PORT numeric address and port (default 127.0.0.1:8080; port 0 = any free)\n"
+	           "  --workers N        runs at once (default: the number of CPUs)\n"
+	           "  --config FILE      key = value settings (see systemd/htatd.conf.example)\n"
+	           "  --port-file FILE   write the bound port there once listening\n"
+	           "  --token-file FILE  one bearer token (an admin named \"default\") required on\n"
+	           "                     every request but /healthz\n"
+	           "  --tokens-file FILE tokens with roles: lines \"name read|submit|admin SHA256\n"
+	           "                     [max_queued=N] [rate=R] [burst=B] [max_priority=P]\"; re-read\n"
+	           "                     on SIGHUP.\n"
+	           "                     A token (either file) is mandatory when ADDR is not loopback\n"
+	           "  --tls-cert FILE    PEM certificate: serve HTTPS only (with --tls-key)\n"
+	           "  --tls-key FILE     its PEM private key (relative: in $CREDENTIALS_DIRECTORY)\n"
+	           "  --allow-plain-http let a non-loopback ADDR serve plain HTTP without TLS\n"
+	           "  --backup FILE|DIR  copy the state directory's database (while htatd serves it)\n"
+	           "  --restore FILE     check FILE and make it the state directory's database\n"
+	           "                     (refused while an htatd runs on it)\n"
+	           "  --log-level LEVEL  error, warn, info (default) or debug\n"
+	           "  --models-dir DIR   models (default: the built-in path)\n"
+	           "  --static-dir DIR   the web page's files\n"
+	           "  --sim PATH         the htat-sim executable (default: beside htatd)\n");
 }
 
 static int write_port_file(const char *path, int port)
@@ -215,7 +216,7 @@ static int open_security(struct htd_state *st)
 		base_log_error("%s", err);
 		return EXIT_USAGE;
 	}
-	struct api_quota qd = {st->cfg.max_queued, st->cfg.rate_limit, st->cfg.rate_burst};
+	struct api_quota qd = {st->cfg.max_queued, st->cfg.rate_limit, st->cfg.rate_burst, st->cfg.max_priority};
 	if (!(st->auth = api_auth_load(st->cfg.tokens_file, st->token, &qd, err))) {
 		base_log_error("%s", err);
 		return EXIT_USAGE;

@@ -35,10 +35,12 @@ struct htd_config {
 	int worker_nice;            /* workers run this much nicer than htatd (0-19, default 10) */
 	int keep_run_dirs;          /* 1: keep runs/<id> after import */
 	char token_file[PATH_MAX];  /* "" = no token; else one admin token named "default" */
-	char tokens_file[PATH_MAX]; /* "" = none: lines "name role sha256 [max_queued=N rate=R burst=B]" */
+	char tokens_file[PATH_MAX]; /* "" = none: lines "name role sha256 [max_queued=N rate=R burst=B max_priority=P]"
+	                             */
 	int64_t max_queued;         /* per token: most runs queued or running (default 10,000) */
 	double rate_limit;          /* per token: requests/s refilled (0 = no limit) */
 	double rate_burst;          /* per token: requests at once */
+	int max_priority;           /* per read or submit token: the highest priority it may give (default 5) */
 	char tls_cert_file[PATH_MAX]; /* PEM certificate (chain): HTTPS only; relative = in $CREDENTIALS_DIRECTORY */
 	char tls_key_file[PATH_MAX];  /* PEM private key */
 	int allow_plain_http;       /* 1: a non-loopback listener without TLS is allowed (with a warning) */

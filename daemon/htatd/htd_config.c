@@ -19,6 +19,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "api.h"
 #include "ex.h"
 #include "htd.h"
 
@@ -54,6 +55,7 @@ void htd_config_defaults(struct htd_config *c, const char *argv0)
 	c->max_queued = 10000;
 	c->rate_limit = 50;
 	c->rate_burst = 100;
+	c->max_priority = 5;
 	copy(c->executor, sizeof c->executor, "local");
 	c->slurm_poll_s = 2;
 	copy(c->models_dir, sizeof c->models_dir, HTAT_MODELS_DIR);
@@ -118,35 +120,36 @@ struct key_rule {
 	{name, kind, offsetof(struct htd_config, field), sizeof(((struct htd_config *)0)->field), lo, hi}
 
 static const struct key_rule key_rules[] = {
-	KEY("workers", KEY_INT, workers, 1, 1024),
-	KEY("max_attempts", KEY_INT, max_attempts, 1, 100),
-	KEY("run_timeout_s", KEY_NUM, run_timeout_s, 1, 7 * 86400),
-	KEY("worker_mem_mb", KEY_U64, worker_mem_mb, 0, 1L << 30),
-	KEY("worker_nice", KEY_INT, worker_nice, 0, 19),
-	KEY("keep_run_dirs", KEY_BOOL, keep_run_dirs, 0, 1),
-	KEY("allow_plain_http", KEY_BOOL, allow_plain_http, 0, 1),
-	KEY("shutdown_grace_s", KEY_NUM, shutdown_grace_s, 0, 3600),
-	KEY("cancel_grace_s", KEY_NUM, cancel_grace_s, 0, 600),
-	KEY("slurm_time_min", KEY_INT, slurm_time_min, 0, 60 * 24 * 30),
-	KEY("slurm_mem_mb", KEY_INT, slurm_mem_mb, 0, 1 << 24),
-	KEY("slurm_poll_s", KEY_INT, slurm_poll_s, 1, 3600),
-	KEY("slurm_bin_dir", KEY_PATH, slurm_bin_dir, 0, 0),
-	KEY("slurm_sim_path", KEY_PATH, slurm_sim_path, 0, 0),
-	KEY("slurm_models_dir", KEY_PATH, slurm_models_dir, 0, 0),
-	KEY("token_file", KEY_PATH, token_file, 0, 0),
-	KEY("models_dir", KEY_PATH, models_dir, 0, 0),
-	KEY("static_dir", KEY_PATH, static_dir, 0, 0),
-	KEY("vendor_dir", KEY_PATH, vendor_dir, 0, 0),
-	KEY("sim_path", KEY_PATH, sim_path, 0, 0),
-	KEY("state_dir", KEY_PATH, state_dir, 0, 0),
-	/* a team's htatd: tokens, quotas, TLS, backups */
-	KEY("max_queued", KEY_I64, max_queued, 1, 1000000000L),
-	KEY("rate_limit", KEY_NUM, rate_limit, 0, 1e6),
-	KEY("rate_burst", KEY_NUM, rate_burst, 1, 1e6),
-	KEY("tokens_file", KEY_PATH, tokens_file, 0, 0),
-	KEY("tls_cert_file", KEY_PATH, tls_cert_file, 0, 0),
-	KEY("tls_key_file", KEY_PATH, tls_key_file, 0, 0),
-	KEY("backup_dir", KEY_PATH, backup_dir, 0, 0),
+    KEY("workers", KEY_INT, workers, 1, 1024),
+    KEY("max_attempts", KEY_INT, max_attempts, 1, 100),
+    KEY("run_timeout_s", KEY_NUM, run_timeout_s, 1, 7 * 86400),
+    KEY("worker_mem_mb", KEY_U64, worker_mem_mb, 0, 1L << 30),
+    KEY("worker_nice", KEY_INT, worker_nice, 0, 19),
+    KEY("keep_run_dirs", KEY_BOOL, keep_run_dirs, 0, 1),
+    KEY("allow_plain_http", KEY_BOOL, allow_plain_http, 0, 1),
+    KEY("shutdown_grace_s", KEY_NUM, shutdown_grace_s, 0, 3600),
+    KEY("cancel_grace_s", KEY_NUM, cancel_grace_s, 0, 600),
+    KEY("slurm_time_min", KEY_INT, slurm_time_min, 0, 60 * 24 * 30),
+    KEY("slurm_mem_mb", KEY_INT, slurm_mem_mb, 0, 1 << 24),
+    KEY("slurm_poll_s", KEY_INT, slurm_poll_s, 1, 3600),
+    KEY("slurm_bin_dir", KEY_PATH, slurm_bin_dir, 0, 0),
+    KEY("slurm_sim_path", KEY_PATH, slurm_sim_path, 0, 0),
+    KEY("slurm_models_dir", KEY_PATH, slurm_models_dir, 0, 0),
+    KEY("token_file", KEY_PATH, token_file, 0, 0),
+    KEY("models_dir", KEY_PATH, models_dir, 0, 0),
+    KEY("static_dir", KEY_PATH, static_dir, 0, 0),
+    KEY("vendor_dir", KEY_PATH, vendor_dir, 0, 0),
+    KEY("sim_path", KEY_PATH, sim_path, 0, 0),
+    KEY("state_dir", KEY_PATH, state_dir, 0, 0),
+    /* a team's htatd: tokens, quotas, TLS, backups */
+    KEY("max_queued", KEY_I64, max_queued, 1, 1000000000L),
+    KEY("rate_limit", KEY_NUM, rate_limit, 0, 1e6),
+    KEY("rate_burst", KEY_NUM, rate_burst, 1, 1e6),
+    KEY("max_priority", KEY_INT, max_priority, 0, API_MAX_PRIORITY),
+    KEY("tokens_file", KEY_PATH, tokens_file, 0, 0),
+    KEY("tls_cert_file", KEY_PATH, tls_cert_file, 0, 0),
+    KEY("tls_key_file", KEY_PATH, tls_key_file, 0, 0),
+    KEY("backup_dir", KEY_PATH, backup_dir, 0, 0),
 };
 
 static int parse_bool(const char *v, int *out)

@@ -160,7 +160,7 @@ static void reload_tokens(struct htd_state *st)
 		base_log_error("SIGHUP: %s: the tokens in use are kept", err);
 		return;
 	}
-	struct api_quota qd = {st->cfg.max_queued, st->cfg.rate_limit, st->cfg.rate_burst};
+	struct api_quota qd = {st->cfg.max_queued, st->cfg.rate_limit, st->cfg.rate_burst, st->cfg.max_priority};
 	struct api_auth *a = api_auth_load(st->cfg.tokens_file, single, &qd, err);
 	if (single)
 		explicit_bzero(single, strlen(single));

@@ -3,8 +3,10 @@
 # real htatd: nothing a user sends or a worker leaves makes the event loop
 # stall (an upload of 80,000 column labels, a FIFO, a symbolic link or a
 # huge file left as a worker's output; /healthz keeps answering within
-# 100 ms meanwhile), and a summary.json without the key metrics is no done
-# run.  Prints TAP lines.
+# 100 ms meanwhile), a summary.json without the key metrics is no done run,
+# and one token cannot take what is another's (quotas on retry,
+# idempotency keys per token, the priority ceiling) and a tokens file's
+# bad lines are refused naming the line.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -124,3 +126,110 @@ id=$(jb .id)
 wait_state "$id" done 60
 eq "a run the worker leaves alone is done" "$LAST_STATE" done
 htatd_stop
+
+# -- 3. one token cannot take what is another's ------------------------------------------------
+mktoken() { head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n' | cut -c1-40; }
+sha() { printf '%s' "$1" | sha256sum | cut -d' ' -f1; }
+T_ALICE=$(mktoken)
+T_BOB=$(mktoken)
+T_CAROL=$(mktoken)
+T_OPS=$(mktoken)
+{
+	echo "alice submit $(sha "$T_ALICE") max_queued=2"
+	echo "bob   submit $(sha "$T_BOB")"
+	echo "carol submit $(sha "$T_CAROL") max_priority=7"
+	echo "ops   admin  $(sha "$T_OPS")"
+} >"$T_DIR/tokens"
+printf 'shutdown_grace_s = 0\ncancel_grace_s = 1\n' >"$T_DIR/quick.conf"
+printf '#!/bin/sh\nexec sleep 120\n' >"$T_DIR/sleep-sim"
+chmod +x "$T_DIR/sleep-sim"
+rm -rf "$T_DIR/state"
+HTAT_WORKERS=1
+if htatd_start --tokens-file "$T_DIR/tokens" --config "$T_DIR/quick.conf" --sim "$T_DIR/sleep-sim"; then
+	ok "htatd starts with four tokens"
+else
+	bail "htatd starts with tokens"
+fi
+
+# max_queued holds on retry: cancel, submit again, then retry the canceled run
+HTAT_TOKEN=$T_ALICE
+post_json /api/v1/simulations "$PRONE"
+A1=$(jb .id)
+post_json /api/v1/simulations "$PRONE"
+eq "alice (max_queued=2) has 2 runs queued or running" "$STATUS" 201
+req POST "/api/v1/simulations/$A1/cancel"
+wait_state "$A1" canceled 20
+eq "… cancels the first" "$LAST_STATE" canceled
+post_json /api/v1/simulations "$PRONE"
+A3=$(jb .id)
+eq "… submits a third in its place" "$STATUS" 201
+req POST "/api/v1/simulations/$A1/retry"
+expect_problem "… and a retry of the canceled one, which would make 3, is 429" 429
+jq_ok "… saying why and that the run stays canceled" \
+	'.detail | test("retrying run [0-9]+ would pass its max_queued of 2") and test("stays canceled")'
+check "… with Retry-After" test -n "$(hdr Retry-After)"
+eq "… and the run is still canceled" "$(run_state "$A1")" canceled
+req POST "/api/v1/simulations/$A3/cancel"
+wait_state "$A3" canceled 20
+req POST "/api/v1/simulations/$A1/retry"
+eq "once another is canceled, the retry is 200" "$STATUS" 200
+
+# the idempotency key belongs to the token that sent it
+HTAT_TOKEN=$T_BOB
+post_json /api/v1/simulations "$PRONE" -H 'Idempotency-Key: study-1'
+B1=$(jb .id)
+eq "bob submits with Idempotency-Key study-1 (201)" "$STATUS" 201
+post_json /api/v1/simulations "$PRONE" -H 'Idempotency-Key: study-1'
+eq "… his replay is 200" "$STATUS" 200
+eq "… with his run" "$(jb .id)" "$B1"
+HTAT_TOKEN=$T_CAROL
+post_json /api/v1/simulations "$PRONE" -H 'Idempotency-Key: study-1'
+eq "carol's POST with bob's key and body is a new run (201), not bob's replayed" "$STATUS" 201
+check "… of her own (id $(jb .id), submitted_by $(jb .submitted_by))" \
+	test "$(jb .id)" != "$B1" -a "$(jb .submitted_by)" = carol
+post_json /api/v1/simulations "$WALK" -H 'Idempotency-Key: study-1'
+expect_problem "… her own key again with another body is 422" 422 Idempotency-Key
+HTAT_TOKEN=$T_OPS
+post_json /api/v1/simulations "$WALK" -H 'Idempotency-Key: study-1'
+eq "ops's POST with the key and another body is 201, not told the key is in use" "$STATUS" 201
+
+# the priority ceiling: max_priority 5 for submit tokens, a line's own, 9 for admins
+HTAT_TOKEN=$T_BOB
+post_json /api/v1/simulations "$(echo "$PRONE" | jq -c '. + {priority: 9}')"
+expect_problem "bob's run at priority 9 is refused (403)" 403 priority
+jq_ok "… naming the ceiling" '.detail == "priority: token bob may give at most 5 (its max_priority), not 9"'
+post_json /api/v1/simulations "{\"simulations\": [$PRONE], \"priority\": 6}"
+expect_problem "… a batch at 6 too" 403 priority
+post_json /api/v1/populations '{"base":{"sex":"female","activity":"prone"},"n":2,"seed":1,"priority":8}'
+expect_problem "… and a population at 8" 403 priority
+post_json /api/v1/simulations "$(echo "$PRONE" | jq -c '. + {priority: 5}')"
+eq "… at 5 it is 201" "$STATUS" 201
+HTAT_TOKEN=$T_CAROL
+post_json /api/v1/simulations "$(echo "$PRONE" | jq -c '. + {priority: 7}')"
+eq "carol (max_priority=7) may give 7" "$STATUS" 201
+post_json /api/v1/simulations "$(echo "$PRONE" | jq -c '. + {priority: 8}')"
+expect_problem "… not 8" 403 priority
+HTAT_TOKEN=$T_OPS
+post_json /api/v1/simulations "$(echo "$PRONE" | jq -c '. + {priority: 9}')"
+eq "ops (admin) may give 9" "$STATUS" 201
+HTAT_TOKEN=
+htatd_stop
+
+# tokens files: an unknown option, a max_priority out of range, a line over 1,022 characters
+refuse() {
+	rm -f "$T_DIR/refuse.log"
+	timeout 10 "$HTATD" --state-dir "$T_DIR/state-refuse" --listen 127.0.0.1:0 --workers 1 "$@" \
+		2>"$T_DIR/refuse.log" </dev/null >/dev/null
+}
+printf 'x submit %s max_priority=10\n' "$(sha x)" >"$T_DIR/bad.tokens"
+refuse --tokens-file "$T_DIR/bad.tokens"
+eq "a tokens line with max_priority=10 → exit 2" "$?" 2
+check "… naming the option" grep -q "bad.tokens:1: token x: 'max_priority=10' is not" "$T_DIR/refuse.log"
+{
+	echo "# a comment"
+	printf 'x submit %s max_queued=5%01100d\n' "$(sha x)" 0
+	echo "y submit $(sha y)"
+} >"$T_DIR/bad.tokens"
+refuse --tokens-file "$T_DIR/bad.tokens"
+eq "a tokens line of 1,170 characters → exit 2" "$?" 2
+check "… naming that line and its length" grep -q "bad.tokens:2: longer than 1022 characters" "$T_DIR/refuse.log"

@@ -40,6 +40,7 @@ cancel_grace_s = nan|cancel_grace_s: invalid value
 max_queued = 0|max_queued: invalid value '0'
 rate_limit = -1|rate_limit: invalid value
 rate_burst = 0.5|rate_burst: invalid value '0.5'
+max_priority = 10|max_priority: invalid value '10'
 slurm_poll_s = 0|slurm_poll_s: invalid value
 slurm_partition = a;b|slurm_partition: invalid value
 executor = k8s|executor: invalid value 'k8s'
