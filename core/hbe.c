@@ -28,6 +28,30 @@ void sim_hbe_default_inertia(double mass_kg, double inertia[6])
 	inertia[3] = inertia[4] = inertia[5] = 0;
 }
 
+/* The eigenvalues of the symmetric inertia I (xx yy zz xy xz yz, the
+ * matrix's entries as inertia_mat below), largest first: the principal
+ * moments (the closed form for symmetric 3x3 matrices). */
+static void principal_moments(const double I[6], double e[3])
+{
+	double p1 = I[3] * I[3] + I[4] * I[4] + I[5] * I[5];
+	if (p1 == 0) {
+		e[0] = fmax(I[0], fmax(I[1], I[2]));
+		e[2] = fmin(I[0], fmin(I[1], I[2]));
+		e[1] = I[0] + I[1] + I[2] - e[0] - e[2];
+		return;
+	}
+	double q = (I[0] + I[1] + I[2]) / 3;
+	double a = I[0] - q, b = I[1] - q, c = I[2] - q;
+	double p = sqrt((a * a + b * b + c * c + 2 * p1) / 6);
+	/* det((I - qE) / p) / 2 */
+	double det = a * (b * c - I[5] * I[5]) - I[3] * (I[3] * c - I[5] * I[4]) + I[4] * (I[3] * I[5] - b * I[4]);
+	double r = det / (2 * p * p * p);
+	double phi = r <= -1 ? M_PI / 3 : r >= 1 ? 0 : acos(r) / 3;
+	e[0] = q + 2 * p * cos(phi);
+	e[2] = q + 2 * p * cos(phi + 2 * M_PI / 3);
+	e[1] = 3 * q - e[0] - e[2];
+}
+
 int sim_hbe_validate(const struct sim_hbe *h, char *err)
 {
 	if (!isfinite(h->mass_kg) || h->mass_kg < 0 || h->mass_kg > HBE_MAX_MASS_KG)
@@ -51,6 +75,23 @@ int sim_hbe_validate(const struct sim_hbe *h, char *err)
 	double tol = 1e-12 + 1e-9 * (I[0] + I[1] + I[2]);
 	if (I[0] + I[1] + tol < I[2] || I[1] + I[2] + tol < I[0] || I[0] + I[2] + tol < I[1])
 		return sim_error(err, SIM_EINVAL, "hbe.inertia_kgm2: violates the triangle inequality");
+	/* With products of inertia the diagonal alone says little: the
+	 * principal moments must be >= 0 and meet the triangle inequality too
+	 * ([0.1, 0.1, 0.1, 0.06, 0, 0] has 0.16, 0.1, 0.04, and failed every
+	 * run in Simbody instead of at submission). */
+	double e[3];
+	principal_moments(I, e);
+	if (e[2] < -tol)
+		return sim_error(err, SIM_EINVAL,
+		                 "hbe.inertia_kgm2: the products of inertia are too large: a principal moment is %.3g "
+		                 "(must be >= 0)",
+		                 e[2]);
+	if (e[1] + e[2] + tol < e[0])
+		return sim_error(
+		    err, SIM_EINVAL,
+		    "hbe.inertia_kgm2: the principal moments %.3g, %.3g, %.3g violate the triangle inequality "
+		    "(the products of inertia are too large)",
+		    e[0], e[1], e[2]);
 	return 0;
 }
 

@@ -68,6 +68,50 @@ static void test_default_inertia_and_validation(void **state)
 	h.inertia_kgm2[2] = -0.001;
 	assert_int_equal(sim_hbe_validate(&h, err), SIM_EINVAL);
 	assert_non_null(strstr(err, "hbe.inertia_kgm2[2]"));
+
+	/* products of inertia: the principal moments are checked (issue 24) */
+	const double bad[6] = {0.1, 0.1, 0.1, 0.06, 0, 0}; /* principal 0.16, 0.1, 0.04 */
+	memcpy(h.inertia_kgm2, bad, sizeof bad);
+	assert_int_equal(sim_hbe_validate(&h, err), SIM_EINVAL);
+	if (strstr(err, "hbe.inertia_kgm2: the principal moments 0.16, 0.1, 0.04 violate the triangle") == NULL)
+		fail_msg("[0.1,0.1,0.1,0.06,0,0]: %s", err);
+	const double neg[6] = {0.01, 0.01, 0.01, 0.02, 0, 0}; /* principal 0.03, 0.01, -0.01 */
+	memcpy(h.inertia_kgm2, neg, sizeof neg);
+	assert_int_equal(sim_hbe_validate(&h, err), SIM_EINVAL);
+	assert_non_null(
+	    strstr(err, "hbe.inertia_kgm2: the products of inertia are too large: a principal moment is -0.01"));
+	/* a good tensor with products: a rotated box (principal 0.02, 0.015, 0.01) */
+	const double rot[6] = {0.0175, 0.0175, 0.01, 0.0025, 0, 0};
+	memcpy(h.inertia_kgm2, rot, sizeof rot);
+	assert_int_equal(sim_hbe_validate(&h, err), 0);
+	const double all3[6] = {0.02, 0.018, 0.015, 0.001, -0.002, 0.0015};
+	memcpy(h.inertia_kgm2, all3, sizeof all3);
+	assert_int_equal(sim_hbe_validate(&h, err), 0);
+	/* the closed form against the trace and the characteristic polynomial on random tensors */
+	unsigned long s = 7;
+	for (int it = 0; it < 10000; it++) {
+		double J[6];
+		for (int k = 0; k < 6; k++) {
+			s = s * 6364136223846793005UL + 1442695040888963407UL;
+			J[k] = ((double)(s >> 11) / 9007199254740992.0) * (k < 3 ? 0.05 : 0.02) - (k < 3 ? 0 : 0.01);
+		}
+		memcpy(h.inertia_kgm2, J, sizeof J);
+		int rc = sim_hbe_validate(&h, err);
+		/* good <=> every root of p(x) = x^3 - tr x^2 + m2 x - det (the principal moments) is in
+		 * [0, tr/2]; for a real-rooted cubic: det, m2 >= 0 (roots >= 0) and p(tr/2) >= 0,
+		 * m2 - tr^2/4 >= 0 (the coefficients of p(tr/2 - y) alternate: roots <= tr/2) */
+		double tr = J[0] + J[1] + J[2];
+		double m2 = J[0] * J[1] + J[1] * J[2] + J[0] * J[2] - J[3] * J[3] - J[4] * J[4] - J[5] * J[5];
+		double det = J[0] * (J[1] * J[2] - J[5] * J[5]) - J[3] * (J[3] * J[2] - J[5] * J[4]) +
+		             J[4] * (J[3] * J[5] - J[1] * J[4]);
+		double x = tr / 2, px = x * x * x - tr * x * x + m2 * x - det, m2c = m2 - tr * tr / 4;
+		if (fabs(det) < 1e-9 || fabs(px) < 1e-9 || fabs(m2) < 1e-7 || fabs(m2c) < 1e-7)
+			continue; /* too near the boundary for either verdict */
+		int good = det > 0 && m2 > 0 && px > 0 && m2c > 0;
+		if ((rc == 0) != good)
+			fail_msg("case %d: [%g %g %g %g %g %g]: validate %d, reference %d (%s)", it, J[0], J[1], J[2],
+			         J[3], J[4], J[5], rc, good, rc ? err : "");
+	}
 }
 
 static void test_weight_moment_about_c0c1(void **state)
