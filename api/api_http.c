@@ -20,6 +20,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/socket.h>
 
 #include "api_int.h"
@@ -174,6 +175,45 @@ static void cut_slow(struct api_server *s)
 		}
 }
 
+struct framing {
+	int content_length;    /* Content-Length headers */
+	int transfer_encoding; /* Transfer-Encoding headers */
+};
+
+static enum MHD_Result count_framing(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+	(void)kind;
+	(void)value;
+	struct framing *f = cls;
+	if (strcasecmp(key, MHD_HTTP_HEADER_CONTENT_LENGTH) == 0)
+		f->content_length++;
+	else if (strcasecmp(key, MHD_HTTP_HEADER_TRANSFER_ENCODING) == 0)
+		f->transfer_encoding++;
+	return MHD_YES;
+}
+
+/* Where the body ends must be said once (RFC 9112 6.3): two
+ * Content-Length headers, or one with Transfer-Encoding, are what request
+ * smuggling behind a proxy is made of.  A detail for 400, or NULL. */
+static const char *ambiguous_framing(struct MHD_Connection *c)
+{
+	struct framing f = {0, 0};
+	MHD_get_connection_values(c, MHD_HEADER_KIND, count_framing, &f);
+	if (f.content_length > 1)
+		return "Content-Length given more than once";
+	if (f.content_length && f.transfer_encoding)
+		return "Content-Length with Transfer-Encoding";
+	if (f.transfer_encoding > 1)
+		return "Transfer-Encoding given more than once";
+	return NULL;
+}
+
+/* The header an ambiguous_framing detail names. */
+static const char *framing_field(const char *detail)
+{
+	return strncmp(detail, "Transfer-Encoding", 17) == 0 ? "Transfer-Encoding" : "Content-Length";
+}
+
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url, const char *method,
 				  const char *version, const char *upload, size_t *upload_size, void **con_cls)
 {
@@ -187,6 +227,19 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		r->method = method;
 		r->url = url;
 		*con_cls = r;
+		const char *amb = ambiguous_framing(c);
+		if (amb) {
+			/* the body is not read: the connection closes after the 400 */
+			struct api_conn *k = conn_of(c);
+			if (k)
+				k->busy = 1;
+			r->close = 1;
+			base_log_warn("http: %s %.200s: %s: refused (400), connection closed", method, url, amb);
+			return api_problem(r, 400, framing_field(amb), "%s: where the body ends must be said once",
+			                   amb) == 0
+			           ? MHD_YES
+			           : MHD_NO;
+		}
 		const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length");
 		if (cl && strtoull(cl, NULL, 10) > API_MAX_BODY) {
 			/* refuse before reading a byte of it */

@@ -69,6 +69,7 @@ struct api_req {
 	char who[Q_NAME_LEN]; /* the token's name, "" without tokens */
 	struct api_quota quota; /* the token's quotas (max_queued 0 = none) */
 	int retry_after;    /* > 0: a problem reply gets Retry-After: this many s */
+	int close;          /* the reply closes the connection (Connection: close) */
 	char idem[Q_NAME_LEN + 208]; /* the Idempotency-Key as stored: "who:key", scoped to the token */
 };
 

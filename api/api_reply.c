@@ -8,6 +8,7 @@
  */
 #include <microhttpd.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -61,6 +62,8 @@ static int queue(struct api_req *r, int status, struct MHD_Response *resp)
 		r->s->http_count[status]++;
 	r->replied = 1;
 	MHD_add_response_header(resp, "X-Content-Type-Options", "nosniff");
+	if (r->close)
+		MHD_add_response_header(resp, MHD_HTTP_HEADER_CONNECTION, "close");
 	enum MHD_Result rv = MHD_queue_response(r->c, (unsigned)status, resp);
 	MHD_destroy_response(resp);
 	return rv == MHD_YES ? 0 : -1;
@@ -299,7 +302,9 @@ const char *api_query(struct api_req *r, const char *name)
 
 struct query_check {
 	const char *const *allowed;
-	const char *bad; /* the first parameter not allowed */
+	const char *bad;   /* the first parameter not allowed */
+	const char *twice; /* the first allowed one given twice */
+	uint64_t seen;     /* bit i: allowed[i] given */
 };
 
 static enum MHD_Result check_arg(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
@@ -307,18 +312,31 @@ static enum MHD_Result check_arg(void *cls, enum MHD_ValueKind kind, const char 
 	(void)kind;
 	(void)value;
 	struct query_check *qc = cls;
-	for (const char *const *a = qc->allowed; *a; a++)
-		if (strcmp(*a, key) == 0)
+	for (int i = 0; qc->allowed[i]; i++)
+		if (strcmp(qc->allowed[i], key) == 0) {
+			uint64_t bit = i < 64 ? (uint64_t)1 << i : 0;
+			if (qc->seen & bit) {
+				qc->twice = key;
+				return MHD_NO;
+			}
+			qc->seen |= bit;
 			return MHD_YES;
+		}
 	qc->bad = key;
 	return MHD_NO;
 }
 
-/* Refuse query parameters the route does not know. */
+/* Refuse query parameters the route does not know, and one given twice
+ * (?name=aa&name=bb took the first, silently). */
 int api_query_only(struct api_req *r, const char *const *allowed, int *rv)
 {
-	struct query_check qc = {allowed, NULL};
+	struct query_check qc = {allowed, NULL, NULL, 0};
 	MHD_get_connection_values(r->c, MHD_GET_ARGUMENT_KIND, check_arg, &qc);
+	if (qc.twice) {
+		*rv = api_problem(r, 400, qc.twice, "query parameter '%.64s' given more than once (give it once)",
+		                  qc.twice);
+		return -1;
+	}
 	if (!qc.bad)
 		return 0;
 	char list[256] = "";

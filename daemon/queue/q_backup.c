@@ -82,6 +82,11 @@ static int open_dst(const char *path, char *tmp, size_t tmplen, sqlite3 **dst, c
 {
 	snprintf(tmp, tmplen, "%s.tmp", path);
 	unlink(tmp);
+	int prc = q__private_file(tmp); /* a copy is as private as the database */
+	if (prc != 0) {
+		*dst = NULL;
+		return q__error(err, Q_ESQL, "%s: %s", tmp, strerror(-prc));
+	}
 	int rc = sqlite3_open_v2(tmp, dst, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, NULL);
 	if (rc != SQLITE_OK) {
 		rc = sq_error(*dst, rc, tmp, err);

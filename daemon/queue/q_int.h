@@ -25,6 +25,11 @@ extern const int q__n_migrations;
 struct sqlite3;
 struct sqlite3 *q__handle(struct q_db *q);
 
+/* A database file kept from other users: path created 0600 when missing
+ * (SQLite would make it 0644, and its -wal and -shm follow the file), an
+ * existing one's mode cut to at most 0640.  0, or -errno. */
+int q__private_file(const char *path);
+
 /* ------------------------------------------------------------------------ */
 /* q_state.c -- codes, names, errors, memory                                 */
 /* ------------------------------------------------------------------------ */

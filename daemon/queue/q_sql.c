@@ -12,12 +12,14 @@
  */
 #include <assert.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -517,9 +519,25 @@ static int dir_refuses_writes(const char *path)
 }
 
 /* Open the database at path (q.h): NULL on failure with err and *code. */
+int q__private_file(const char *path)
+{
+	int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0600);
+	if (fd < 0)
+		return -errno;
+	struct stat st;
+	int rc = fstat(fd, &st) != 0 ? -errno : 0;
+	if (rc == 0 && (st.st_mode & 07777 & ~(mode_t)0640) != 0 && fchmod(fd, st.st_mode & 0640) != 0)
+		rc = -errno;
+	close(fd);
+	return rc;
+}
+
 struct q_db *q_open(const char *path, int *code, char *err)
 {
 	struct q_db *q = q__xcalloc(1, sizeof *q);
+	/* not readable by other users (issue 24: htatd.db was 0644); where it
+	 * cannot be made (a read-only directory) SQLite's open says why */
+	(void)q__private_file(path);
 	int v = 0, rc = sqlite3_open_v2(path, &q->db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, NULL);
 	if (rc != SQLITE_OK) {
 		rc = sql_error(q->db, rc, path, err);

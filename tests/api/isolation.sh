@@ -5,8 +5,11 @@
 # huge file left as a worker's output; /healthz keeps answering within
 # 100 ms meanwhile), a summary.json without the key metrics is no done run,
 # and one token cannot take what is another's (quotas on retry,
-# idempotency keys per token, the priority ceiling) and a tokens file's
-# bad lines are refused naming the line.  Prints TAP lines.
+# idempotency keys per token, the priority ceiling); then the smaller
+# points: tokens lines too long, two Content-Length headers or one with
+# chunked encoding (400, the connection closed), a query parameter given
+# twice, an inertia that is not physical refused at submission, the
+# database and its backups 0600.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -233,3 +236,60 @@ check "… naming the option" grep -q "bad.tokens:1: token x: 'max_priority=10' 
 refuse --tokens-file "$T_DIR/bad.tokens"
 eq "a tokens line of 1,170 characters → exit 2" "$?" 2
 check "… naming that line and its length" grep -q "bad.tokens:2: longer than 1022 characters" "$T_DIR/refuse.log"
+
+# -- 4. smaller points: request framing, a query parameter twice, inertias, file modes ---------
+rm -rf "$T_DIR/state"
+if htatd_start; then ok "htatd starts"; else bail "htatd starts"; fi
+PORT=${BASE##*:}
+"$HTAT_PYTHON" - "$PORT" "$PRONE" >"$T_DIR/framing" <<'PY'
+import socket, sys
+port, body = int(sys.argv[1]), sys.argv[2]
+head = 'POST /api/v1/simulations HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n'
+cases = [
+    ('two-cl', head + 'Content-Length: %d\r\nContent-Length: 5\r\n\r\n%s' % (len(body), body)),
+    ('two-cl-same', head + 'Content-Length: %d\r\nContent-Length: %d\r\n\r\n%s' % (len(body), len(body), body)),
+    ('cl-chunked', head + 'Content-Length: 5\r\nTransfer-Encoding: chunked\r\n\r\n%x\r\n%s\r\n0\r\n\r\n'
+     % (len(body), body)),
+]
+for name, req in cases:
+    s = socket.create_connection(('127.0.0.1', port))
+    s.settimeout(5)
+    # a second request behind the first: smuggled unless the connection closes
+    s.sendall((req + 'GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n').encode())
+    out = b''
+    try:
+        while True:
+            d = s.recv(65536)
+            if not d:
+                break
+            out += d
+        closed = 'closed'
+    except socket.timeout:
+        closed = 'open'
+    status = out.split(b'\r\n', 1)[0].decode(errors='replace')
+    print(name, status.replace(' ', '_'), out.count(b'HTTP/1.1 '), closed,
+          'field=Content-Length' if b'"field":"Content-Length"' in out else 'field=?')
+PY
+for c in two-cl two-cl-same cl-chunked; do
+	eq "$c: 400, one answer, the connection closed, naming Content-Length" \
+		"$(grep "^$c " "$T_DIR/framing" | cut -d' ' -f2-)" "HTTP/1.1_400_Bad_Request 1 closed field=Content-Length"
+done
+req GET /api/v1/simulations
+eq "… and nothing was stored" "$(jb '.simulations | length')" 0
+req POST '/api/v1/activities?name=aa&name=bb' -H 'Content-Type: text/plain' --data-binary 'x'
+expect_problem "?name=aa&name=bb is refused (400) naming name" 400 name
+jq_ok "… saying it was given more than once" '.detail | test("given more than once")'
+req GET '/api/v1/simulations?limit=1&limit=2'
+expect_problem "… and so is ?limit=1&limit=2" 400 limit
+post_json /api/v1/simulations \
+	'{"sex":"female","activity":"prone","hbe":{"mass_kg":1,"com_m":[0,0,0],"inertia_kgm2":[0.1,0.1,0.1,0.06,0,0]}}'
+expect_problem "inertia_kgm2 [0.1,0.1,0.1,0.06,0,0] is refused at submission (400)" 400 hbe.inertia_kgm2
+jq_ok "… saying its principal moments violate the triangle inequality" \
+	'.detail | test("principal moments 0.16, 0.1, 0.04 violate the triangle inequality")'
+post_json /api/v1/simulations \
+	'{"sex":"female","activity":"prone","hbe":{"mass_kg":1,"com_m":[0,0,0],"inertia_kgm2":[0.0175,0.0175,0.01,0.0025,0,0]}}'
+eq "… one with products of inertia that is physical is 201" "$STATUS" 201
+eq "htatd.db is 0600" "$(stat -c %a "$T_DIR/state/htatd.db")" 600
+htatd_stop
+"$HTATD" --backup "$T_DIR/copy.db" --state-dir "$T_DIR/state" 2>>"$T_DIR/htatd.log"
+eq "… and a backup of it too" "$(stat -c %a "$T_DIR/copy.db")" 600

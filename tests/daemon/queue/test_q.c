@@ -1664,6 +1664,54 @@ static void test_skipped(void **state)
 	print_message("# running as root: chmod 0500 does not stop root's writes\n");
 }
 
+static unsigned mode_of(const char *path)
+{
+	struct stat st;
+	if (stat(path, &st) != 0)
+		fail_msg("%s: %s", path, strerror(errno));
+	return (unsigned)(st.st_mode & 07777);
+}
+
+/* htatd.db, its -wal and a backup are the owner's alone (0600; issue 24:
+ * they were 0644), whatever the umask; a database of an older htatd made
+ * 0644 is cut to 0640. */
+static void test_private_files(void **state)
+{
+	struct fx *x = *state;
+	mode_t old = umask(022);
+	char err[BASE_ERR_LEN] = "", p[256];
+	assert_int_equal(q_begin(x->q, err), 0);
+	assert_int_equal(q_commit(x->q, err), 0);
+	assert_int_equal(mode_of(x->path), 0600);
+	snprintf(p, sizeof p, "%s-wal", x->path);
+	if (access(p, F_OK) == 0)
+		assert_int_equal(mode_of(p), 0600);
+	snprintf(p, sizeof p, "%s/copy.db", x->dir);
+	assert_int_equal(q_backup_file(x->path, p, err), 0);
+	assert_int_equal(mode_of(p), 0600);
+	struct q_backup *b;
+	snprintf(p, sizeof p, "%s/online.db", x->dir);
+	assert_non_null(b = q_backup_start(x->q, p, err));
+	int rc;
+	while ((rc = q_backup_step(b, 256, NULL, NULL, err)) == 1)
+		;
+	assert_int_equal(rc, 0);
+	q_backup_free(b);
+	assert_int_equal(mode_of(p), 0600);
+
+	snprintf(p, sizeof p, "%s/older.db", x->dir);
+	FILE *f = fopen(p, "w");
+	assert_non_null(f);
+	fclose(f);
+	assert_int_equal(chmod(p, 0644), 0);
+	int code = 0;
+	struct q_db *q = q_open(p, &code, err);
+	assert_non_null(q);
+	q_close(q);
+	assert_int_equal(mode_of(p), 0640);
+	umask(old);
+}
+
 int main(void)
 {
 	struct CMUnitTest tests[] = {
@@ -1688,6 +1736,7 @@ int main(void)
 	    cmocka_unit_test_setup_teardown(test_integrity_and_cascade, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_run_files, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_readonly_dir, fx_setup, fx_teardown),
+	    cmocka_unit_test_setup_teardown(test_private_files, fx_setup, fx_teardown),
 	};
 	if (geteuid() == 0) {
 		struct CMUnitTest *t = &tests[sizeof tests / sizeof *tests - 1];
