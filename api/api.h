@@ -110,6 +110,16 @@ struct api_config {
 
 struct api_server; /* opaque: api_http.c */
 
+/* The TLS versions and suites htatd serves (a GnuTLS priority string):
+ * TLS 1.2 and 1.3 only, key exchanges with forward secrecy only (no static
+ * RSA), no CBC with SHA-1. */
+#define API_TLS_PRIORITIES "SECURE:-VERS-ALL:+VERS-TLS1.3:+VERS-TLS1.2:-RSA:-SHA1:-AES-128-CBC:-AES-256-CBC"
+
+/* 0 when the PEM certificate chain cert and private key key make a
+ * credential GnuTLS can serve (the key is the certificate's), else -1 with
+ * err saying why ("the private key does not match the certificate"). */
+int api_tls_check(const char *cert, const char *key, char *err);
+
 /* Bind and start serving.  NULL with err on failure (address in use, ...). */
 struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const struct api_hooks *hooks,
 			     char *err);

@@ -23,6 +23,8 @@
 #include <strings.h>
 #include <sys/socket.h>
 
+#include <gnutls/gnutls.h>
+
 #include "api_int.h"
 #include "base.h"
 
@@ -372,6 +374,27 @@ static char *dup_or_null(const char *s)
 	return s ? base_xstrdup(s) : NULL;
 }
 
+int api_tls_check(const char *cert, const char *key, char *err)
+{
+	gnutls_certificate_credentials_t cred;
+	if (gnutls_certificate_allocate_credentials(&cred) != GNUTLS_E_SUCCESS) {
+		snprintf(err, BASE_ERR_LEN, "TLS: out of memory");
+		return -1;
+	}
+	gnutls_datum_t c = {(unsigned char *)cert, (unsigned)strlen(cert)};
+	gnutls_datum_t k = {(unsigned char *)key, (unsigned)strlen(key)};
+	int rc = gnutls_certificate_set_x509_key_mem2(cred, &c, &k, GNUTLS_X509_FMT_PEM, NULL, 0);
+	gnutls_certificate_free_credentials(cred);
+	if (rc >= 0)
+		return 0;
+	if (rc == GNUTLS_E_CERTIFICATE_KEY_MISMATCH)
+		snprintf(err, BASE_ERR_LEN, "tls_key_file: the private key does not match tls_cert_file's certificate");
+	else
+		snprintf(err, BASE_ERR_LEN, "tls_cert_file and tls_key_file: not a certificate and its key (%s)",
+		         gnutls_strerror(rc));
+	return -1;
+}
+
 /* Bind and start the server in htatd's thread. */
 struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const struct api_hooks *hooks, char *err)
 {
@@ -408,9 +431,10 @@ struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const
 	if (cfg->tls_cert && cfg->tls_key)
 		flags |= MHD_USE_TLS;
 	struct MHD_OptionItem tls[] = {
-		{MHD_OPTION_HTTPS_MEM_CERT, 0, (void *)s->cfg.tls_cert},
-		{MHD_OPTION_HTTPS_MEM_KEY, 0, (void *)s->cfg.tls_key},
-		{MHD_OPTION_END, 0, NULL},
+	    {MHD_OPTION_HTTPS_MEM_CERT, 0, (void *)s->cfg.tls_cert},
+	    {MHD_OPTION_HTTPS_MEM_KEY, 0, (void *)s->cfg.tls_key},
+	    {MHD_OPTION_HTTPS_PRIORITIES, 0, (void *)API_TLS_PRIORITIES},
+	    {MHD_OPTION_END, 0, NULL},
 	};
 	if (!(flags & MHD_USE_TLS))
 		tls[0].option = MHD_OPTION_END;

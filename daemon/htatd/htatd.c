@@ -231,6 +231,11 @@ static int open_security(struct htd_state *st)
 		base_log_error("%s", err);
 		return EXIT_USAGE;
 	}
+	/* a key of another certificate: named here, not "cannot listen ...: File exists" */
+	if (st->tls_cert && api_tls_check(st->tls_cert, st->tls_key, err) != 0) {
+		base_log_error("%s", err);
+		return EXIT_USAGE;
+	}
 	if (htd_addr_is_loopback(st->cfg.listen_addr))
 		return 0;
 	if (api_auth_count(st->auth) == 0) {

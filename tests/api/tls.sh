@@ -5,7 +5,9 @@
 # expired one; plain HTTP to the TLS port gets nothing useful; relative
 # file names are read in $CREDENTIALS_DIRECTORY (systemd's LoadCredential=);
 # a non-loopback listener without TLS needs allow_plain_http = yes (and
-# logs a warning); bad TLS settings are refused naming the key (exit 2).
+# logs a warning); bad TLS settings are refused naming the key (exit 2),
+# a key of another certificate among them; TLS 1.0 and 1.1 and suites
+# without forward secrecy are refused (openssl s_client).
 # Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
@@ -47,6 +49,10 @@ printf 'not a pem\n' >"$C/junk.crt"
 refuse --listen 127.0.0.1:0 --tls-cert "$C/junk.crt" --tls-key "$C/good.key"
 eq "a file that is not PEM → exit 2" "$?" 2
 check "… naming tls_cert_file" grep -q 'tls_cert_file: .*not a PEM' "$T_DIR/refuse.log"
+refuse --listen 127.0.0.1:0 --tls-cert "$C/good.crt" --tls-key "$C/wrong.key"
+eq "a key that is not the certificate's → exit 2" "$?" 2
+check "… saying so, naming tls_key_file (not 'cannot listen …: File exists')" \
+	grep -q "tls_key_file: the private key does not match tls_cert_file's certificate" "$T_DIR/refuse.log"
 printf 'allow_plain_http = maybe\n' >"$T_DIR/plain.conf"
 refuse --listen 127.0.0.1:0 --config "$T_DIR/plain.conf"
 eq "allow_plain_http = maybe → exit 2" "$?" 2
@@ -117,6 +123,29 @@ if start_tls expired; then
 	htatd_stop
 else
 	not_ok "htatd starts with the expired certificate"
+fi
+
+# -- versions and suites: TLS 1.2 and 1.3, forward secrecy only ------------------------------
+# (an RSA certificate, so that a static-RSA key exchange could be offered at all)
+openssl req -x509 -newkey rsa:2048 -nodes -keyout "$C/rsa.key" -subj /CN=localhost \
+	-addext "subjectAltName=DNS:localhost,IP:127.0.0.1" -days 2 -out "$C/rsa.crt" 2>/dev/null
+# hello ARGS...: the protocol and cipher openssl s_client agrees with htatd, "none" when refused
+hello() {
+	echo | timeout 10 openssl s_client -connect "127.0.0.1:$PORT" "$@" 2>/dev/null |
+		sed -n 's/^New, \(TLSv[0-9.]*\), Cipher is \(.*\)/\1 \2/p' | grep . || echo none
+}
+if start_tls rsa; then
+	eq "TLS 1.0 is refused" "$(hello -tls1 -cipher 'DEFAULT@SECLEVEL=0')" none
+	eq "TLS 1.1 is refused" "$(hello -tls1_1 -cipher 'DEFAULT@SECLEVEL=0')" none
+	eq "TLS 1.2 with a static RSA key exchange (no forward secrecy) is refused" \
+		"$(hello -tls1_2 -cipher 'AES128-GCM-SHA256')" none
+	eq "… and ECDHE with CBC and SHA-1" "$(hello -tls1_2 -cipher 'ECDHE-RSA-AES128-SHA')" none
+	eq "TLS 1.2 with ECDHE and AES-GCM is served" "$(hello -tls1_2 -cipher 'ECDHE-RSA-AES128-GCM-SHA256')" \
+		"TLSv1.2 ECDHE-RSA-AES128-GCM-SHA256"
+	eq "TLS 1.3 is served" "$(hello -tls1_3 | cut -d' ' -f1)" TLSv1.3
+	htatd_stop
+else
+	not_ok "htatd starts with an RSA certificate"
 fi
 
 # -- relative names: in $CREDENTIALS_DIRECTORY (systemd LoadCredential=) ----------------------
