@@ -329,6 +329,41 @@ int api__auth_take(struct api_token *t)
 	return wait < 1 ? 1 : (int)ceil(wait);
 }
 
+struct api_authfail *api__authfail_of(struct api_authfail *tab, const char *addr, double now, int create)
+{
+	struct api_authfail *f = NULL, *idle = &tab[0];
+	for (int i = 0; i < API_AUTHFAIL_SLOTS && !f; i++) {
+		if (tab[i].addr[0] && strcmp(tab[i].addr, addr) == 0)
+			f = &tab[i];
+		else if (!tab[i].addr[0] && idle->addr[0])
+			idle = &tab[i]; /* a free slot first */
+		else if (tab[i].addr[0] && idle->addr[0] && tab[i].at < idle->at)
+			idle = &tab[i]; /* else the one refilled least recently */
+	}
+	if (!f && !create)
+		return NULL;
+	if (!f) {
+		f = idle;
+		memset(f, 0, sizeof *f);
+		snprintf(f->addr, sizeof f->addr, "%s", addr);
+		f->level = API_AUTHFAIL_BURST;
+		f->at = now;
+		f->logged_at = now - 10; /* its first refusal is logged */
+		return f;
+	}
+	f->level = fmin(API_AUTHFAIL_BURST, f->level + (now - f->at) * API_AUTHFAIL_RATE);
+	f->at = now;
+	return f;
+}
+
+int api__authfail_wait(const struct api_authfail *f)
+{
+	if (f->level >= 1)
+		return 0;
+	double wait = (1 - f->level) / API_AUTHFAIL_RATE;
+	return wait < 1 ? 1 : (int)ceil(wait);
+}
+
 const char *api__token_name(const struct api_token *t)
 {
 	return t->name;

@@ -11,6 +11,7 @@
  */
 #include <arpa/inet.h>
 #include <errno.h>
+#include <inttypes.h>
 #ifdef __GLIBC__
 #include <malloc.h>
 #endif
@@ -28,9 +29,24 @@
 #include "api_int.h"
 #include "base.h"
 
+/* The client's numeric address into buf ("?" when unknown). */
+static void client_addr(struct MHD_Connection *c, char *buf, size_t len)
+{
+	const union MHD_ConnectionInfo *i = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CLIENT_ADDRESS);
+	const struct sockaddr *sa = i ? i->client_addr : NULL;
+	snprintf(buf, len, "?");
+	if (sa && sa->sa_family == AF_INET)
+		inet_ntop(AF_INET, &((const struct sockaddr_in *)(const void *)sa)->sin_addr, buf, (socklen_t)len);
+	else if (sa && sa->sa_family == AF_INET6)
+		inet_ntop(AF_INET6, &((const struct sockaddr_in6 *)(const void *)sa)->sin6_addr, buf, (socklen_t)len);
+}
+
 /* Who r is: 0 with r->role, r->who and r->quota; or a reply (401 without
- * a known token, 429 past its rate) with *rv.  Without tokens every
- * request is an anonymous admin. */
+ * a known token, 429 past its rate or past its address's failed
+ * authentications) with *rv.  Without tokens every request is an
+ * anonymous admin.  Every failed authentication is logged with the
+ * client's address; an address that keeps failing is answered 429 without
+ * its token being looked at (API_AUTHFAIL_*), and logged once in 10 s. */
 static int authenticate(struct api_req *r, int *rv)
 {
 	struct api_server *s = r->s;
@@ -38,11 +54,34 @@ static int authenticate(struct api_req *r, int *rv)
 		r->role = API_ROLE_ADMIN;
 		return 0;
 	}
+	char addr[48];
+	client_addr(r->c, addr, sizeof addr);
+	double now = base_mono_s();
+	struct api_authfail *f = api__authfail_of(s->fails, addr, now, 0);
+	int fwait = f ? api__authfail_wait(f) : 0;
+	if (fwait > 0) {
+		f->refused++;
+		if (now - f->logged_at >= 10) {
+			base_log_warn("http: %s: %" PRIu64 " failed authentications: %" PRIu64
+			              " requests refused with 429 since the last such line",
+			              addr, f->n, f->refused);
+			f->logged_at = now;
+			f->refused = 0;
+		}
+		r->retry_after = fwait;
+		*rv = api_problem(r, 429, NULL, "too many failed authentications from %s: retry in %d s", addr, fwait);
+		return -1;
+	}
 	const char *h = api_header(r, "Authorization");
 	struct api_token *t = NULL;
 	if (h && strncasecmp(h, "Bearer ", 7) == 0 && h[7])
 		t = api__auth_find(s->cfg.auth, h + 7, strlen(h + 7));
 	if (!t) {
+		f = api__authfail_of(s->fails, addr, now, 1);
+		f->level -= 1;
+		f->n++;
+		base_log_warn("http: %s: %s %.200s: %s (401; %" PRIu64 " failed from this address)", addr, r->method,
+		              r->url, h ? "a wrong bearer token" : "no bearer token", f->n);
 		*rv = api_problem(r, 401, NULL, "a valid bearer token is required (Authorization: Bearer ...)");
 		return -1;
 	}

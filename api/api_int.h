@@ -9,6 +9,7 @@
 #define HTAT_API_INT_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include <jansson.h>
 
 #include "api.h"
@@ -30,6 +31,23 @@ struct api_sse;
 
 #define API_NBUCKETS 12
 
+/* Failed authentications per client address: a bucket of
+ * API_AUTHFAIL_BURST refilled API_AUTHFAIL_RATE a second; an address with
+ * an empty one gets 429 without its token being looked at. */
+#define API_AUTHFAIL_SLOTS 256
+#define API_AUTHFAIL_BURST 20.0
+#define API_AUTHFAIL_RATE 0.5
+
+/* One address's failed authentications (api_auth.c keeps the bucket). */
+struct api_authfail {
+	char addr[48];    /* numeric, "" = a free slot */
+	double level;     /* failures left in the bucket */
+	double at;        /* monotonic s of the last refill */
+	double logged_at; /* monotonic s of the last "refused" log line */
+	uint64_t n;       /* failures since the slot was taken */
+	uint64_t refused; /* 429s since the last "refused" log line */
+};
+
 struct api_server {
 	struct MHD_Daemon *d;      /* libmicrohttpd, epoll, no threads of its own */
 	struct q_db *q;            /* htatd's connection (not owned) */
@@ -44,6 +62,7 @@ struct api_server {
 	int wake_pending;          /* a change came in during MHD_run */
 	uint64_t http_count[600];  /* replies by status code */
 	struct api_conn *conns;    /* open connections, for the request deadline (api_http.c) */
+	struct api_authfail fails[API_AUTHFAIL_SLOTS]; /* failed authentications by address */
 	struct {
 		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
 		double sum;                       /* seconds */
@@ -146,6 +165,12 @@ struct api_token *api__auth_find(struct api_auth *a, const char *token, size_t l
 int api__auth_take(struct api_token *t);
 /* Copy the bucket levels of names in both tables from -> to. */
 void api__auth_carry(struct api_auth *to, const struct api_auth *from);
+/* The failures of addr in tab (API_AUTHFAIL_SLOTS), its bucket refilled
+ * to now; NULL when addr has none and !create, else a new address takes a
+ * free slot or the one refilled least recently. */
+struct api_authfail *api__authfail_of(struct api_authfail *tab, const char *addr, double now, int create);
+/* 0 when f may fail once more, else the seconds until it may (>= 1). */
+int api__authfail_wait(const struct api_authfail *f);
 const char *api__token_name(const struct api_token *t);
 enum api_role api__token_role(const struct api_token *t);
 const struct api_quota *api__token_quota(const struct api_token *t);

@@ -9,7 +9,8 @@
 # points: tokens lines too long, two Content-Length headers or one with
 # chunked encoding (400, the connection closed), a query parameter given
 # twice, an inertia that is not physical refused at submission, the
-# database and its backups 0600.  Prints TAP lines.
+# database and its backups 0600; failed authentications logged with the
+# address and slowed per address.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -293,3 +294,33 @@ eq "htatd.db is 0600" "$(stat -c %a "$T_DIR/state/htatd.db")" 600
 htatd_stop
 "$HTATD" --backup "$T_DIR/copy.db" --state-dir "$T_DIR/state" 2>>"$T_DIR/htatd.log"
 eq "… and a backup of it too" "$(stat -c %a "$T_DIR/copy.db")" 600
+
+# -- 5. failed authentications: logged with the address, slowed per address ---------------------
+rm -rf "$T_DIR/state"
+if htatd_start --tokens-file "$T_DIR/tokens"; then ok "htatd starts with tokens"; else bail "htatd starts"; fi
+codes=
+for _i in $(seq 1 24); do
+	codes="$codes $(curl -s -o /dev/null -w '%{http_code}' -H 'Authorization: Bearer wrong-token' "$BASE/api/v1/options")"
+done
+eq "24 wrong tokens from 127.0.0.1: 20 answered 401, then 429" "$(echo $codes | tr ' ' '\n' | sort | uniq -c | tr -s ' ' | tr '\n' ';')" \
+	" 20 401; 4 429;"
+req GET /api/v1/options -H 'Authorization: Bearer wrong-token'
+expect_problem "… as problem+json" 429
+check "… with Retry-After ($(hdr Retry-After) s)" test "$(hdr Retry-After)" -ge 1 -a "$(hdr Retry-After)" -le 2
+jq_ok "… saying why" '.detail | test("too many failed authentications from 127.0.0.1")'
+HTAT_TOKEN=$T_BOB
+req GET /api/v1/options
+eq "… and while it lasts, even a good token from 127.0.0.1 waits (429)" "$STATUS" 429
+out=$(curl -s -o /dev/null -w '%{http_code}' --interface 127.0.0.2 -H "Authorization: Bearer $T_BOB" "$BASE/api/v1/options")
+eq "… while another address (127.0.0.2) is served (200)" "$out" 200
+sleep 2
+req GET /api/v1/options
+eq "… and 127.0.0.1 is served again after Retry-After (200)" "$STATUS" 200
+HTAT_TOKEN=
+check "each failure is logged with the address and the request" \
+	grep -q 'http: 127.0.0.1: GET /api/v1/options: a wrong bearer token (401; 20 failed from this address)' \
+	"$T_DIR/htatd.log"
+check "… the refusals once, counted" grep -q 'http: 127.0.0.1: 20 failed authentications: 1 requests refused' \
+	"$T_DIR/htatd.log"
+check "… and no token is in the log" sh -c "! grep -q -e wrong-token -e '$T_BOB' '$T_DIR/htatd.log'"
+htatd_stop
