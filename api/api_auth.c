@@ -292,6 +292,20 @@ void api__auth_carry(struct api_auth *to, const struct api_auth *from)
 			}
 }
 
+/* 1 when the token named name in from is in to too, the same token (its
+ * digest) with a role, else 0: it was revoked or replaced. */
+int api__auth_kept(const struct api_auth *from, const struct api_auth *to, const char *name)
+{
+	const struct api_token *a = NULL, *b = NULL;
+	for (int i = 0; from && i < from->n; i++)
+		if (strcmp(from->t[i].name, name) == 0)
+			a = &from->t[i];
+	for (int i = 0; to && i < to->n; i++)
+		if (strcmp(to->t[i].name, name) == 0)
+			b = &to->t[i];
+	return a && b && b->role >= API_ROLE_READ && memcmp(a->digest, b->digest, DIGEST_LEN) == 0;
+}
+
 /* The entry whose digest is SHA-256(token), or NULL.  Every digest is
  * compared in full, whatever matched: no early exit on a byte or an
  * entry. */

@@ -525,6 +525,7 @@ void api_stop(struct api_server *s)
 void api_set_auth(struct api_server *s, struct api_auth *a)
 {
 	api__auth_carry(a, s->cfg.auth);
+	api__sse_revoke(s, s->cfg.auth, a); /* a revoked token hears no more */
 	api_auth_free(s->cfg.auth);
 	s->cfg.auth = a;
 }
@@ -545,7 +546,8 @@ int api_fd(const struct api_server *s)
 int api_timeout_ms(const struct api_server *s)
 {
 	MHD_UNSIGNED_LONG_LONG t;
-	int keep = s->nsse ? 15000 : -1;
+	/* with event streams: a wake each second, to see clients that went */
+	int keep = s->nsse ? 1000 : -1;
 	if (MHD_get_timeout(s->d, &t) == MHD_YES) {
 		int ms = t > 60000 ? 60000 : (int)t;
 		return keep >= 0 && keep < ms ? keep : ms;
@@ -572,6 +574,8 @@ static void run_mhd(struct api_server *s)
 void api_run(struct api_server *s)
 {
 	cut_slow(s);
+	if (s->nsse)
+		api__sse_reap(s);
 	if (s->nsse && base_now_ms() - s->last_keepalive_ms >= 15000) {
 		s->last_keepalive_ms = base_now_ms();
 		api__sse_wake(s);

@@ -18,6 +18,7 @@
 #define API_MAX_BODY (1u << 20)  /* bytes: larger bodies get 413 */
 #define API_MAX_BATCH 10000      /* runs per batch or sweep */
 #define API_MAX_SSE 64           /* event-stream watchers at once */
+#define API_SSE_PER_TOKEN 8      /* of them, one token's (with tokens) */
 #define API_MAX_SERIES_SHEETS 100 /* XLSX: sheets of series per export */
 #define API_MAX_TIMELINE_RUNS 1000 /* XLSX: mission runs in the Timeline sheet */
 
@@ -154,6 +155,13 @@ int api_q_error(struct api_req *r, int code, const char *err);
  * submitter whose token submitted it. */
 int api_may_touch(const struct api_req *r, json_t *run);
 
+/* api_misc.c: end the event streams of tokens that from has and to has
+ * not (revoked or replaced), at once. */
+void api__sse_revoke(struct api_server *s, const struct api_auth *from, const struct api_auth *to);
+/* api_misc.c: end the parked event streams whose client has gone (its
+ * socket hung up), so that its slot is free at once. */
+void api__sse_reap(struct api_server *s);
+
 /* ------------------------------------------------------------------------ */
 /* api_auth.c -- the lookup and the buckets (api.h has the table)            */
 /* ------------------------------------------------------------------------ */
@@ -165,6 +173,8 @@ struct api_token *api__auth_find(struct api_auth *a, const char *token, size_t l
 int api__auth_take(struct api_token *t);
 /* Copy the bucket levels of names in both tables from -> to. */
 void api__auth_carry(struct api_auth *to, const struct api_auth *from);
+/* 1 when from's token name is in to, the same token with a role; else 0. */
+int api__auth_kept(const struct api_auth *from, const struct api_auth *to, const char *name);
 /* The failures of addr in tab (API_AUTHFAIL_SLOTS), its bucket refilled
  * to now; NULL when addr has none and !create, else a new address takes a
  * free slot or the one refilled least recently. */

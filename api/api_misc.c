@@ -12,9 +12,11 @@
 #include <inttypes.h>
 #include <math.h>
 #include <microhttpd.h>
+#include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -173,7 +175,9 @@ struct api_sse {
 	size_t len, off, cap;
 	int suspended;    /* parked: nothing to send */
 	int keepalive;    /* send a comment line if nothing else */
-	int closing;      /* htatd is stopping: end the stream */
+	int closing;      /* end the stream: htatd stops, its client went, its token was revoked */
+	int fd;           /* the connection's socket, to see the client hang up */
+	char who[Q_NAME_LEN]; /* its token's name, "" without tokens */
 };
 
 static void sse_add(struct api_sse *e, const char *text)
@@ -272,6 +276,46 @@ void api__sse_wake(struct api_server *s)
 	}
 }
 
+/* Mark e to end and let libmicrohttpd run it to its end. */
+static void sse_end(struct api_sse *e)
+{
+	e->closing = 1;
+	if (e->suspended) {
+		e->suspended = 0;
+		MHD_resume_connection(e->c);
+	}
+}
+
+void api__sse_revoke(struct api_server *s, const struct api_auth *from, const struct api_auth *to)
+{
+	for (struct api_sse *e = s->sse; e; e = e->next)
+		if (e->who[0] && !e->closing && !api__auth_kept(from, to, e->who)) {
+			base_log_info("events: token %s was revoked: its event stream ends", e->who);
+			sse_end(e);
+		}
+}
+
+void api__sse_reap(struct api_server *s)
+{
+	struct pollfd p[API_MAX_SSE];
+	struct api_sse *of[API_MAX_SSE];
+	nfds_t n = 0;
+	for (struct api_sse *e = s->sse; e && n < API_MAX_SSE; e = e->next)
+		if (e->suspended && !e->closing && e->fd >= 0) {
+			p[n] = (struct pollfd){.fd = e->fd, .events = POLLIN | POLLRDHUP};
+			of[n++] = e;
+		}
+	if (n == 0 || poll(p, n, 0) <= 0)
+		return;
+	for (nfds_t i = 0; i < n; i++) {
+		char c;
+		/* a hang-up, or an end of stream behind what it sent (nothing is read) */
+		if ((p[i].revents & (POLLRDHUP | POLLHUP | POLLERR)) ||
+		    ((p[i].revents & POLLIN) && recv(p[i].fd, &c, 1, MSG_PEEK | MSG_DONTWAIT) == 0))
+			sse_end(of[i]);
+	}
+}
+
 /* End every stream: libmicrohttpd must not stop with parked connections. */
 void api__sse_free_all(struct api_server *s)
 {
@@ -299,6 +343,17 @@ int api_events_get(struct api_req *r)
 	if (r->s->nsse >= API_MAX_SSE)
 		return api_problem(r, 503, NULL, "too many event streams are open (%d); poll the list instead",
 				   API_MAX_SSE);
+	/* one token's share of the slots, so that it cannot hold them all */
+	int mine = 0;
+	for (struct api_sse *o = r->s->sse; o; o = o->next)
+		mine += r->who[0] && !o->closing && strcmp(o->who, r->who) == 0;
+	if (r->who[0] && mine >= API_SSE_PER_TOKEN) {
+		r->retry_after = 15;
+		return api_problem(
+		    r, 429, NULL,
+		    "token %s has %d event streams open, its share of the %d: close one, or poll the list", r->who,
+		    mine, API_MAX_SSE);
+	}
 	const char *last = api_header(r, "Last-Event-ID");
 	if (!last)
 		last = api_query(r, "since");
@@ -315,6 +370,9 @@ int api_events_get(struct api_req *r)
 	e->s = r->s;
 	e->c = r->c;
 	e->last_seq = seq;
+	snprintf(e->who, sizeof e->who, "%s", r->who);
+	const union MHD_ConnectionInfo *ci = MHD_get_connection_info(r->c, MHD_CONNECTION_INFO_CONNECTION_FD);
+	e->fd = ci ? ci->connect_fd : -1;
 	char hello[96];
 	snprintf(hello, sizeof hello, "retry: 3000\nevent: hello\ndata: {\"seq\": %" PRId64 "}\n\n",
 		 q_change_seq(r->s->q));

@@ -10,7 +10,8 @@
 # chunked encoding (400, the connection closed), a query parameter given
 # twice, an inertia that is not physical refused at submission, the
 # database and its backups 0600; failed authentications logged with the
-# address and slowed per address.  Prints TAP lines.
+# address and slowed per address; event streams: a share per token, freed
+# when the client goes or its token is revoked.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -323,4 +324,49 @@ check "each failure is logged with the address and the request" \
 check "… the refusals once, counted" grep -q 'http: 127.0.0.1: 20 failed authentications: 1 requests refused' \
 	"$T_DIR/htatd.log"
 check "… and no token is in the log" sh -c "! grep -q -e wrong-token -e '$T_BOB' '$T_DIR/htatd.log'"
+htatd_stop
+
+# -- 6. event streams: a share per token, freed when the client goes or its token is revoked ---
+rm -rf "$T_DIR/state"
+if htatd_start --tokens-file "$T_DIR/tokens"; then ok "htatd starts with tokens"; else bail "htatd starts"; fi
+# stream NAME TOKEN: an event stream in the background, its output in $T_DIR/NAME.sse, its pid in $T_DIR/NAME.pid
+stream() {
+	curl -sN --max-time 60 -H "Authorization: Bearer $2" "$BASE/api/v1/events" >"$T_DIR/$1.sse" 2>/dev/null &
+	echo $! >"$T_DIR/$1.pid"
+}
+# streams_open: how many event streams htatd holds (its /metrics)
+streams_open() {
+	curl -s -H "Authorization: Bearer $T_OPS" "$BASE/metrics" | sed -n 's/^htat_event_streams \([0-9]*\)$/\1/p'
+}
+# wait_streams N: until htatd holds N streams (10 s at most)
+wait_streams() {
+	_i=0
+	while [ "$(streams_open)" != "$1" ] && [ "$_i" -lt 100 ]; do
+		sleep 0.1
+		_i=$((_i + 1))
+	done
+	streams_open
+}
+for _i in 1 2 3 4 5 6 7 8; do stream "bob$_i" "$T_BOB"; done
+eq "bob opens 8 event streams" "$(wait_streams 8)" 8
+HTAT_TOKEN=$T_BOB
+req GET /api/v1/events --max-time 5
+expect_problem "… a 9th is refused (429)" 429
+jq_ok "… saying it is his share" '.detail | test("token bob has 8 event streams open, its share")'
+stream carol1 "$T_CAROL"
+eq "… while carol may still open one" "$(wait_streams 9)" 9
+kill "$(cat "$T_DIR/bob1.pid")"
+start=$(now_s)
+eq "a client that goes frees its slot" "$(wait_streams 8)" 8
+check "… within 2 s ($(elapsed "$start") s)" sh -c "! awk -v e=$(elapsed "$start") 'BEGIN { exit !(e > 2) }'"
+grep -v '^bob ' "$T_DIR/tokens" >"$T_DIR/tokens.new"
+mv "$T_DIR/tokens.new" "$T_DIR/tokens"
+kill -HUP "$HTATD_PID"
+start=$(now_s)
+eq "bob's token revoked (SIGHUP): his 7 streams end, carol's stays" "$(wait_streams 1)" 1
+check "… within 2 s ($(elapsed "$start") s)" sh -c "! awk -v e=$(elapsed "$start") 'BEGIN { exit !(e > 2) }'"
+check "… and his curl processes saw the end" sh -c "! kill -0 $(cat "$T_DIR/bob2.pid") 2>/dev/null"
+check "… logged" grep -q 'events: token bob was revoked: its event stream ends' "$T_DIR/htatd.log"
+kill "$(cat "$T_DIR/carol1.pid")" 2>/dev/null
+HTAT_TOKEN=
 htatd_stop
