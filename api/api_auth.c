@@ -11,11 +11,14 @@
  */
 #include <ctype.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <gnutls/crypto.h>
 #include <gnutls/gnutls.h>
@@ -195,13 +198,71 @@ static int unique(const struct api_auth *a, const struct api_token *t, char *why
 	return 0;
 }
 
-static int load_file(struct api_auth *a, const char *path, const struct api_quota *defaults, char *err)
+/* The largest tokens file read (about 40,000 tokens). */
+#define AUTH_FILE_MAX (4u << 20)
+
+/* The whole tokens file into *text (*len bytes), or -errno with err.  A
+ * file that changes while it is read, or whose last line has no newline,
+ * is refused: it is being written (rewritten in place while SIGHUP read
+ * it, a partial file gave 6,071 good tokens 401), and the tokens in use
+ * stay until a whole one is there. */
+static int slurp(const char *path, char **text, size_t *len, char *err)
 {
-	FILE *f = fopen(path, "r");
-	if (!f) {
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	struct stat a, b;
+	if (fd < 0 || fstat(fd, &a) != 0) {
 		int e = errno;
 		snprintf(err, BASE_ERR_LEN, "tokens_file %s: %s", path, strerror(e));
+		if (fd >= 0)
+			close(fd);
 		return -e;
+	}
+	if (!S_ISREG(a.st_mode) || (size_t)a.st_size > AUTH_FILE_MAX) {
+		snprintf(err, BASE_ERR_LEN, "tokens_file %s: not a regular file of at most %u MiB", path,
+		         AUTH_FILE_MAX >> 20);
+		close(fd);
+		return -EINVAL;
+	}
+	char *buf = base_xmalloc((size_t)a.st_size + 1);
+	size_t n = 0;
+	ssize_t got = 1;
+	while (n <= (size_t)a.st_size && (got = read(fd, buf + n, (size_t)a.st_size + 1 - n)) > 0)
+		n += (size_t)got;
+	int e = got < 0 ? errno : 0;
+	int same = fstat(fd, &b) == 0 && a.st_ino == b.st_ino && a.st_size == b.st_size &&
+	           a.st_mtim.tv_sec == b.st_mtim.tv_sec && a.st_mtim.tv_nsec == b.st_mtim.tv_nsec &&
+	           n == (size_t)a.st_size;
+	close(fd);
+	if (e || !same || (n > 0 && buf[n - 1] != '\n')) {
+		if (e)
+			snprintf(err, BASE_ERR_LEN, "tokens_file %s: %s", path, strerror(e));
+		else
+			snprintf(err, BASE_ERR_LEN,
+			         "tokens_file %s: %s: it is being written? (read it again once it is "
+			         "whole and ends with a newline)",
+			         path, same ? "its last line has no newline" : "it changed while it was read");
+		explicit_bzero(buf, n);
+		free(buf);
+		return e ? -e : -EAGAIN;
+	}
+	buf[n] = '\0';
+	*text = buf;
+	*len = n;
+	return 0;
+}
+
+static int load_file(struct api_auth *a, const char *path, const struct api_quota *defaults, char *err)
+{
+	char *text = NULL;
+	size_t tlen = 0;
+	int src = slurp(path, &text, &tlen, err);
+	if (src != 0)
+		return src;
+	FILE *f = tlen ? fmemopen(text, tlen, "r") : NULL;
+	if (!f) {
+		free(text);
+		snprintf(err, BASE_ERR_LEN, "tokens_file %s: no tokens in it (every request would be refused)", path);
+		return -EINVAL;
 	}
 	char line[1024], why[200];
 	int n = 0, rc = 0;
@@ -230,6 +291,8 @@ static int load_file(struct api_auth *a, const char *path, const struct api_quot
 		}
 	}
 	fclose(f);
+	explicit_bzero(text, tlen);
+	free(text);
 	if (rc == 0 && a->n == 0) {
 		snprintf(err, BASE_ERR_LEN, "tokens_file %s: no tokens in it (every request would be refused)", path);
 		rc = -EINVAL;

@@ -333,6 +333,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		k->busy = 1; /* the whole request is in */
 	if (r->replied)
 		return MHD_YES;
+	if (r->job) /* back from its upload's check in a thread: the handler goes on */
+		return api_activities_post(r) == 0 ? MHD_YES : MHD_NO;
 	return dispatch(r) == 0 ? MHD_YES : MHD_NO;
 }
 
@@ -352,6 +354,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
 	 * give the pages back, so that htatd's RSS returns to where it was
 	 * (hostile.sh: +20 MB after the huge-array cases without this) */
 	int big = r->cap > 65536 || r->too_big;
+	api__job_free(r->job);
 	free(r->body);
 	free(r);
 	*con_cls = NULL;
@@ -502,6 +505,7 @@ void api_stop(struct api_server *s)
 	if (!s)
 		return;
 	if (s->d) {
+		api__jobs_stop(s);
 		api__sse_free_all(s);
 		MHD_stop_daemon(s->d);
 	}
@@ -546,8 +550,9 @@ int api_fd(const struct api_server *s)
 int api_timeout_ms(const struct api_server *s)
 {
 	MHD_UNSIGNED_LONG_LONG t;
-	/* with event streams: a wake each second, to see clients that went */
-	int keep = s->nsse ? 1000 : -1;
+	/* with event streams: a wake each second, to see clients that went;
+	 * with an upload's check in a thread: every 5 ms, to answer it */
+	int keep = s->jobs ? 5 : s->nsse ? 1000 : -1;
 	if (MHD_get_timeout(s->d, &t) == MHD_YES) {
 		int ms = t > 60000 ? 60000 : (int)t;
 		return keep >= 0 && keep < ms ? keep : ms;
@@ -574,6 +579,8 @@ static void run_mhd(struct api_server *s)
 void api_run(struct api_server *s)
 {
 	cut_slow(s);
+	if (s->jobs)
+		api__jobs_poll(s);
 	if (s->nsse)
 		api__sse_reap(s);
 	if (s->nsse && base_now_ms() - s->last_keepalive_ms >= 15000) {

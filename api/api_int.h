@@ -29,6 +29,7 @@
 struct MHD_Connection;
 struct MHD_Daemon;
 struct api_sse;
+struct api_job;
 
 #define API_NBUCKETS 12
 
@@ -64,6 +65,7 @@ struct api_server {
 	uint64_t http_count[600];  /* replies by status code */
 	struct api_conn *conns;    /* open connections, for the request deadline (api_http.c) */
 	struct api_authfail fails[API_AUTHFAIL_SLOTS]; /* failed authentications by address */
+	struct api_job *jobs; /* checks of uploads running in threads of their own (api_activities.c) */
 	struct {
 		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
 		double sum;                       /* seconds */
@@ -90,6 +92,7 @@ struct api_req {
 	struct api_quota quota; /* the token's quotas (max_queued 0 = none) */
 	int retry_after;    /* > 0: a problem reply gets Retry-After: this many s */
 	int close;          /* the reply closes the connection (Connection: close) */
+	struct api_job *job;         /* its upload's check, off the loop (api_activities.c); freed with r */
 	char idem[Q_NAME_LEN + 208]; /* the Idempotency-Key as stored: "who:key", scoped to the token */
 };
 
@@ -154,6 +157,14 @@ int api_q_error(struct api_req *r, int code, const char *err);
 /* 1 when r may cancel or retry run (a JSON run object): an admin, or a
  * submitter whose token submitted it. */
 int api_may_touch(const struct api_req *r, json_t *run);
+
+/* api_activities.c: the checks of uploads that ended in their threads:
+ * each joined and its connection resumed (its handler then replies). */
+void api__jobs_poll(struct api_server *s);
+/* api_activities.c: wait for every check still running (htatd stops). */
+void api__jobs_stop(struct api_server *s);
+/* api_activities.c: free r's job (ended) with r. */
+void api__job_free(struct api_job *j);
 
 /* api_misc.c: end the event streams of tokens that from has and to has
  * not (revoked or replaced), at once. */

@@ -11,7 +11,8 @@
 # twice, an inertia that is not physical refused at submission, the
 # database and its backups 0600; failed authentications logged with the
 # address and slowed per address; event streams: a share per token, freed
-# when the client goes or its token is revoked.  Prints TAP lines.
+# when the client goes or its token is revoked; a tokens file rewritten in
+# place loaded only whole.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -81,6 +82,35 @@ for f in labels labels-dup; do
 done
 check "… the duplicate named at its line and column" \
 	grep -q "line 3: duplicate column label 'wjQ'" "$T_DIR/labels-dup.out"
+# a good upload over 64 KiB is checked in a thread too: walk.sto at 400 Hz (about 190 kB)
+"$HTAT_PYTHON" - "$API_DIR/../../models/activities/walk.sto" "$T_DIR/walk400.sto" <<'PY'
+import sys
+lines = open(sys.argv[1]).read().split('\n')
+end = lines.index('endheader')
+head, labels = lines[:end + 1], lines[end + 1]
+rows = [[float(x) for x in l.split()] for l in lines[end + 2:] if l.strip()]
+out = []
+for a, b in zip(rows, rows[1:]):
+    for k in range(4):
+        out.append([x + (y - x) * k / 4 for x, y in zip(a, b)])
+out.append(rows[-1])
+head = [('nRows=%d' % len(out)) if h.startswith('nRows=') else h for h in head]
+text = '\n'.join(head + [labels] + ['\t'.join('%.15e' % x for x in r) for r in out]) + '\n'
+open(sys.argv[2], 'w').write(text)
+PY
+: >"$T_DIR/walk400.code"
+curl -s -o "$T_DIR/walk400.out" -w '%{http_code}' --max-time 60 -H 'Content-Type: text/plain' \
+	--data-binary "@$T_DIR/walk400.sto" "$BASE/api/v1/activities?name=walk400" >"$T_DIR/walk400.code" &
+up=$!
+worst=$(healthz_max "$T_DIR/walk400.code")
+wait "$up"
+eq "walk.sto at 400 Hz ($(wc -c <"$T_DIR/walk400.sto") bytes) is stored (201)" "$(cat "$T_DIR/walk400.code")" 201
+check "… with its rows ($(jq .rows "$T_DIR/walk400.out"))" test "$(jq .rows "$T_DIR/walk400.out")" -gt 400
+if [ "$worst" != fail ] && [ "$worst" -le 100 ]; then
+	ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+else
+	not_ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+fi
 htatd_stop
 
 # -- 2. what a worker leaves: FIFOs, links, huge files, summaries without the key metrics ------
@@ -370,3 +400,45 @@ check "… logged" grep -q 'events: token bob was revoked: its event stream ends
 kill "$(cat "$T_DIR/carol1.pid")" 2>/dev/null
 HTAT_TOKEN=
 htatd_stop
+
+# -- 7. a tokens file rewritten in place: SIGHUP loads it only whole --------------------------
+{
+	echo "alice submit $(sha "$T_ALICE")"
+	echo "ops   admin  $(sha "$T_OPS")"
+} >"$T_DIR/tokens"
+rm -rf "$T_DIR/state"
+if htatd_start --tokens-file "$T_DIR/tokens"; then ok "htatd starts with tokens"; else bail "htatd starts"; fi
+# the first 1.5 lines of a new file, as a writer caught half-way leaves it
+# (cut in "max_queued=100": what is there is a valid file)
+{
+	echo "carol submit $(sha "$T_CAROL")"
+	printf 'ops admin %s max_queued=1' "$(sha "$T_OPS")"
+} >"$T_DIR/tokens"
+kill -HUP "$HTATD_PID"
+sleep 0.5
+check "a half-written tokens file at SIGHUP is refused, saying why" \
+	grep -q "SIGHUP: tokens_file .*: its last line has no newline: it is being written?.*the tokens in use are kept" \
+	"$T_DIR/htatd.log"
+HTAT_TOKEN=$T_ALICE
+req GET /api/v1/options
+eq "… and the tokens in use are kept (alice: 200)" "$STATUS" 200
+HTAT_TOKEN=$T_CAROL
+req GET /api/v1/options
+eq "… carol's, of the half file, not yet (401)" "$STATUS" 401
+{
+	echo "carol submit $(sha "$T_CAROL")"
+	echo "ops   admin  $(sha "$T_OPS")"
+} >"$T_DIR/tokens"
+kill -HUP "$HTATD_PID"
+sleep 0.5
+req GET /api/v1/options
+eq "once whole, SIGHUP loads it (carol: 200)" "$STATUS" 200
+HTAT_TOKEN=$T_ALICE
+req GET /api/v1/options
+eq "… and alice's token is gone (401)" "$STATUS" 401
+HTAT_TOKEN=
+htatd_stop
+printf 'x submit %s' "$(sha x)" >"$T_DIR/bad.tokens"
+refuse --tokens-file "$T_DIR/bad.tokens"
+eq "at start-up a tokens file whose last line has no newline → exit 2" "$?" 2
+check "… saying so" grep -q "bad.tokens: its last line has no newline" "$T_DIR/refuse.log"
