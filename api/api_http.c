@@ -116,6 +116,8 @@ int api_may_touch(const struct api_req *r, json_t *run)
 	return r->role >= API_ROLE_SUBMIT && by && strcmp(by, r->who) == 0;
 }
 
+static void conn_authed(struct MHD_Connection *c);
+
 static int dispatch(struct api_req *r)
 {
 	const char *method = strcmp(r->method, "HEAD") == 0 ? "GET" : r->method;
@@ -127,6 +129,8 @@ static int dispatch(struct api_req *r)
 			(strncmp(r->url, "/api/", 5) != 0 && strcmp(r->url, "/api") != 0 && strcmp(r->url, "/metrics") != 0);
 	if (!open_path && authenticate(r, &rv) != 0)
 		return rv;
+	if (!open_path || api_auth_count(r->s->cfg.auth) == 0)
+		conn_authed(r->c); /* kept when many connections are open */
 	char allow[64] = "";
 	int64_t id = 0;
 	char name[48] = "";
@@ -156,6 +160,16 @@ static int dispatch(struct api_req *r)
  * byte a second was never cut (hostile.sh); htatd cuts it here. */
 #define API_REQUEST_DEADLINE_MS 30000
 
+/* Connections at once, and from one address (libmicrohttpd refuses more):
+ * two addresses of 256 idle connections each locked everyone out for 30 s
+ * (issue 24).  Past API_CONNS_PRESSURE open connections, one that has
+ * never carried an authenticated request is cut once idle for
+ * API_UNAUTH_IDLE_MS, so that many addresses cannot do it either. */
+#define API_MAX_CONNS 512u
+#define API_MAX_CONNS_PER_ADDR 64u
+#define API_CONNS_PRESSURE 384
+#define API_UNAUTH_IDLE_MS 2000
+
 /* How much of a chunked body over API_MAX_BODY is read (and dropped)
  * before the connection is closed instead of answered 413. */
 #define API_MAX_DROPPED (4u * 1024 * 1024)
@@ -167,12 +181,21 @@ struct api_conn {
 	int64_t since_ms; /* start, or end of the previous request */
 	int busy;         /* its request is in: being answered */
 	int cut;          /* shut down for the deadline */
+	int authed;       /* a request of it was authenticated (any request without tokens) */
 };
 
 static struct api_conn *conn_of(struct MHD_Connection *c)
 {
 	const union MHD_ConnectionInfo *i = MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
 	return i ? i->socket_context : NULL;
+}
+
+/* c carried an authenticated request (struct api_conn's authed). */
+static void conn_authed(struct MHD_Connection *c)
+{
+	struct api_conn *k = conn_of(c);
+	if (k)
+		k->authed = 1;
 }
 
 static void on_connection(void *cls, struct MHD_Connection *c, void **socket_context,
@@ -189,6 +212,7 @@ static void on_connection(void *cls, struct MHD_Connection *c, void **socket_con
 		if (s->conns)
 			s->conns->prev = k;
 		s->conns = k;
+		s->nconns++;
 		*socket_context = k;
 	} else if (toe == MHD_CONNECTION_NOTIFY_CLOSED && k) {
 		if (k->prev)
@@ -197,23 +221,36 @@ static void on_connection(void *cls, struct MHD_Connection *c, void **socket_con
 			s->conns = k->next;
 		if (k->next)
 			k->next->prev = k->prev;
+		s->nconns--;
 		free(k);
 		*socket_context = NULL;
 	}
 }
 
 /* Cut the connections whose request is not in by the deadline (no reply
- * can be queued before libmicrohttpd has the request's headers). */
+ * can be queued before libmicrohttpd has the request's headers), and with
+ * many open the idle ones that never authenticated (one log line). */
 static void cut_slow(struct api_server *s)
 {
 	int64_t now = base_now_ms();
-	for (struct api_conn *k = s->conns; k; k = k->next)
-		if (!k->busy && !k->cut && k->fd >= 0 && now - k->since_ms > API_REQUEST_DEADLINE_MS) {
+	int pressure = s->nconns > API_CONNS_PRESSURE, idle_cut = 0;
+	for (struct api_conn *k = s->conns; k; k = k->next) {
+		if (k->busy || k->cut || k->fd < 0)
+			continue;
+		if (now - k->since_ms > API_REQUEST_DEADLINE_MS) {
 			k->cut = 1;
 			base_log_warn("http: a request not complete after %d s: connection closed",
-				     API_REQUEST_DEADLINE_MS / 1000);
+			              API_REQUEST_DEADLINE_MS / 1000);
+			shutdown(k->fd, SHUT_RDWR);
+		} else if (pressure && !k->authed && now - k->since_ms > API_UNAUTH_IDLE_MS) {
+			k->cut = 1;
+			idle_cut++;
 			shutdown(k->fd, SHUT_RDWR);
 		}
+	}
+	if (idle_cut)
+		base_log_warn("http: %d connections open: %d idle for %d s without an authenticated request closed",
+		              s->nconns, idle_cut, API_UNAUTH_IDLE_MS / 1000);
 }
 
 struct framing {
@@ -481,13 +518,12 @@ struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const
 	if (!(flags & MHD_USE_TLS))
 		tls[0].option = MHD_OPTION_END;
 	s->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, s, MHD_OPTION_EXTERNAL_LOGGER,
-				mhd_log, s, MHD_OPTION_SOCK_ADDR, &ss,
-				MHD_OPTION_NOTIFY_COMPLETED, on_completed, s, MHD_OPTION_UNESCAPE_CALLBACK, unescape, s,
-				MHD_OPTION_NOTIFY_CONNECTION, on_connection, s,
-				MHD_OPTION_CONNECTION_LIMIT, 512u,
-				MHD_OPTION_PER_IP_CONNECTION_LIMIT, 256u, MHD_OPTION_CONNECTION_TIMEOUT, 30u,
-				MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)64 * 1024, MHD_OPTION_LISTEN_BACKLOG_SIZE, 256u,
-				MHD_OPTION_ARRAY, tls, MHD_OPTION_END);
+	                        mhd_log, s, MHD_OPTION_SOCK_ADDR, &ss, MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
+	                        MHD_OPTION_UNESCAPE_CALLBACK, unescape, s, MHD_OPTION_NOTIFY_CONNECTION, on_connection,
+	                        s, MHD_OPTION_CONNECTION_LIMIT, API_MAX_CONNS, MHD_OPTION_PER_IP_CONNECTION_LIMIT,
+	                        API_MAX_CONNS_PER_ADDR, MHD_OPTION_CONNECTION_TIMEOUT, 30u,
+	                        MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)64 * 1024, MHD_OPTION_LISTEN_BACKLOG_SIZE,
+	                        256u, MHD_OPTION_ARRAY, tls, MHD_OPTION_END);
 	if (!s->d) {
 		snprintf(err, BASE_ERR_LEN, "cannot listen on %s:%d: %s", cfg->addr, cfg->port,
 			 errno ? strerror(errno) : "libmicrohttpd failed to start");
@@ -550,9 +586,10 @@ int api_fd(const struct api_server *s)
 int api_timeout_ms(const struct api_server *s)
 {
 	MHD_UNSIGNED_LONG_LONG t;
-	/* with event streams: a wake each second, to see clients that went;
-	 * with an upload's check in a thread: every 5 ms, to answer it */
-	int keep = s->jobs ? 5 : s->nsse ? 1000 : -1;
+	/* with event streams or many connections: a wake each half second, to
+	 * see clients that went and cut idle ones; with an upload's check in a
+	 * thread: every 5 ms, to answer it */
+	int keep = s->jobs ? 5 : s->nsse || s->nconns > API_CONNS_PRESSURE ? 500 : -1;
 	if (MHD_get_timeout(s->d, &t) == MHD_YES) {
 		int ms = t > 60000 ? 60000 : (int)t;
 		return keep >= 0 && keep < ms ? keep : ms;

@@ -64,6 +64,7 @@ struct api_server {
 	int wake_pending;          /* a change came in during MHD_run */
 	uint64_t http_count[600];  /* replies by status code */
 	struct api_conn *conns;    /* open connections, for the request deadline (api_http.c) */
+	int nconns;                /* how many */
 	struct api_authfail fails[API_AUTHFAIL_SLOTS]; /* failed authentications by address */
 	struct api_job *jobs; /* checks of uploads running in threads of their own (api_activities.c) */
 	struct {

@@ -12,7 +12,8 @@
 # database and its backups 0600; failed authentications logged with the
 # address and slowed per address; event streams: a share per token, freed
 # when the client goes or its token is revoked; a tokens file rewritten in
-# place loaded only whole.  Prints TAP lines.
+# place loaded only whole; idle connections without a token from many
+# addresses do not lock real clients out.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -442,3 +443,66 @@ printf 'x submit %s' "$(sha x)" >"$T_DIR/bad.tokens"
 refuse --tokens-file "$T_DIR/bad.tokens"
 eq "at start-up a tokens file whose last line has no newline → exit 2" "$?" 2
 check "… saying so" grep -q "bad.tokens: its last line has no newline" "$T_DIR/refuse.log"
+
+# -- 8. idle connections without a token do not lock real clients out --------------------------
+rm -rf "$T_DIR/state"
+if htatd_start --tokens-file "$T_DIR/tokens"; then ok "htatd starts with tokens"; else bail "htatd starts"; fi
+# idle N S ADDR...: hold N idle connections from each address for S s; prints how many connected
+idle() {
+	"$HTAT_PYTHON" - "${BASE##*:}" "$@" <<'PY'
+import socket, sys, time
+port, n, hold = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+socks, ok = [], 0
+for addr in sys.argv[4:]:
+    for i in range(n):
+        s = socket.socket()
+        try:
+            s.bind((addr, 0))
+            s.connect(('127.0.0.1', port))
+            socks.append(s)
+            ok += 1
+        except OSError:
+            s.close()
+print('connected', ok, flush=True)
+time.sleep(hold)
+PY
+}
+# client ADDR TOKEN: 20 requests of a real client from ADDR (each /api/v1/options with TOKEN,
+# then /healthz); prints how many were not answered 200 and the slowest /healthz in ms
+client() {
+	_f=0
+	_w=0
+	for _i in $(seq 1 20); do
+		_o=$(curl -s -o /dev/null --max-time 5 --interface "$1" -w '%{http_code} %{time_total}' \
+			-H "Authorization: Bearer $2" "$BASE/api/v1/options")
+		case $_o in 200\ *) ;; *) _f=$((_f + 1)) ;; esac
+		_o=$(curl -s -o /dev/null --max-time 5 --interface "$1" -w '%{http_code} %{time_total}' "$BASE/healthz")
+		case $_o in
+		200\ *) _w=$(awk -v a="$_w" -v t="${_o#* }" 'BEGIN { t *= 1000; print (t > a ? t : a) }') ;;
+		*) _f=$((_f + 1)) ;;
+		esac
+		sleep 0.1
+	done
+	printf '%d %.0f\n' "$_f" "$_w"
+}
+# two addresses of 256 each (the issue's case): 64 each are held, the rest refused
+idle 256 15 127.0.0.1 127.0.0.2 >"$T_DIR/idle.out" 2>&1 &
+held=$!
+sleep 2
+set -- $(client 127.0.0.9 "$T_CAROL")
+eq "512 idle connections from 2 addresses: a client from a third answered every time" "$1" 0
+check "… /healthz within 100 ms meanwhile (slowest $2 ms)" test "$2" -le 100
+kill "$held" 2>/dev/null
+wait "$held" 2>/dev/null
+# eight addresses of 64 each: all 512 of htatd's; the idle ones without a token are closed after 2 s
+idle 64 15 127.0.0.1 127.0.0.2 127.0.0.3 127.0.0.4 127.0.0.5 127.0.0.6 127.0.0.7 127.0.0.8 >"$T_DIR/idle.out" 2>&1 &
+held=$!
+sleep 4
+set -- $(client 127.0.0.9 "$T_CAROL")
+eq "512 idle connections from 8 addresses: a client from a ninth answered every time (after 4 s)" "$1" 0
+check "… /healthz within 100 ms meanwhile (slowest $2 ms)" test "$2" -le 100
+check "… the idle ones were closed, logged" grep -q 'idle for 2 s without an authenticated request closed' \
+	"$T_DIR/htatd.log"
+kill "$held" 2>/dev/null
+wait "$held" 2>/dev/null
+htatd_stop
