@@ -182,6 +182,10 @@ int ex_worker_progress_fd(const struct ex_worker *w);
 int ex_worker_read_progress(struct ex_worker *w, double *progress);
 /* Signal the worker's process group. 0 or -errno (-ESRCH once gone). */
 int ex_worker_signal(struct ex_worker *w, int sig);
+/* SIGKILL what the worker started and left behind in a session or group of
+ * its own (setsid): every process of ours whose environment holds the
+ * worker's HTAT_WORKER=PID-N (given to it at spawn; /proc).  How many. */
+int ex_worker_kill_strays(const struct ex_worker *w);
 
 /* ------------------------------------------------------------------------ */
 /* ex_slurm.c -- the Slurm commands (the slurm executor's parts)             */

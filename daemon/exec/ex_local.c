@@ -22,6 +22,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -38,6 +40,7 @@ struct ex_worker {
 	char line[EX_LINE_MAX + 1]; /* a progress line not yet ended by '\n' */
 	size_t len;                 /* bytes in line */
 	int overlong;               /* the current line outgrew line: drop it at its '\n' */
+	char marker[48];            /* "HTAT_WORKER=PID-N" in its environment, its descendants' too */
 };
 
 /* The executable as an absolute path: the child changes directory before
@@ -96,6 +99,17 @@ int ex_worker_spawn(const struct ex_worker_spec *spec, struct ex_worker **out, c
 		return ex__fail(err, -errno, "%s: getcwd: %s", spec->sim_path, strerror(errno));
 	char *own_env = NULL;
 	char **envp = ex__child_env(spec->models_dir, &own_env);
+	/* a mark every process the worker starts inherits, to find them all
+	 * when it ends, whatever session or group they moved to */
+	static unsigned long spawned;
+	char marker[48];
+	snprintf(marker, sizeof marker, "HTAT_WORKER=%ld-%lu", (long)getpid(), ++spawned);
+	size_t ne = 0;
+	while (envp[ne])
+		ne++;
+	envp = base_xrealloc(envp, (ne + 2) * sizeof *envp);
+	envp[ne] = marker;
+	envp[ne + 1] = NULL;
 	int pp[2] = {-1, -1};
 	if (pipe2(pp, O_CLOEXEC) != 0) {
 		rc = ex__fail(err, -errno, "%s: pipe: %s", spec->sim_path, strerror(errno));
@@ -143,6 +157,7 @@ int ex_worker_spawn(const struct ex_worker_spec *spec, struct ex_worker **out, c
 	w->run_id = spec->run_id;
 	w->pid = pid;
 	w->pfd = pp[0];
+	snprintf(w->marker, sizeof w->marker, "%s", marker);
 	pp[0] = -1;
 	*out = w;
 out:
@@ -278,6 +293,52 @@ int ex_worker_signal(struct ex_worker *w, int sig)
 	if (kill(-w->pid, sig) != 0)
 		return -errno;
 	return 0;
+}
+
+/* 1 when /proc/PID/environ holds the entry mark. */
+static int environ_has(const char *pid, const char *mark)
+{
+	char path[64], buf[65536];
+	snprintf(path, sizeof path, "/proc/%s/environ", pid);
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (fd < 0)
+		return 0; /* gone, or not ours */
+	ssize_t n = read(fd, buf, sizeof buf - 1);
+	close(fd);
+	if (n <= 0)
+		return 0;
+	buf[n] = '\0';
+	size_t ml = strlen(mark);
+	for (const char *p = buf; p < buf + n; p += strlen(p) + 1)
+		if (strncmp(p, mark, ml) == 0 && p[ml] == '\0')
+			return 1;
+	return 0;
+}
+
+int ex_worker_kill_strays(const struct ex_worker *w)
+{
+	if (w == NULL || !w->marker[0])
+		return 0;
+	DIR *d = opendir("/proc");
+	if (d == NULL)
+		return 0;
+	int killed = 0;
+	uid_t me = geteuid();
+	struct dirent *e;
+	while ((e = readdir(d)) != NULL) {
+		if (e->d_name[0] < '1' || e->d_name[0] > '9')
+			continue;
+		char path[64];
+		struct stat st;
+		snprintf(path, sizeof path, "/proc/%s", e->d_name);
+		if (stat(path, &st) != 0 || st.st_uid != me || !environ_has(e->d_name, w->marker))
+			continue;
+		long pid = strtol(e->d_name, NULL, 10);
+		if (pid > 0 && pid != (long)getpid() && kill((pid_t)pid, SIGKILL) == 0)
+			killed++;
+	}
+	closedir(d);
+	return killed;
 }
 
 /* ------------------------------------------------------------------------ */
@@ -441,6 +502,10 @@ static int local_poll(struct ex_executor *x, double now, struct ex_event *ev)
 			if (r->head.pid <= 0 || waitpid(r->head.pid, &status, WNOHANG) != r->head.pid)
 				continue;
 			local_read(r);
+			int strays = ex_worker_kill_strays(r->w);
+			if (strays > 0)
+				base_log_warn("run %" PRId64 ": %d process%s the worker left behind killed", r->head.id,
+				              strays, strays == 1 ? "" : "es");
 			ex__list_drop(&l->runs, &r->head);
 			r->head.pid = 0;
 			ev->kind = EX_EV_END;

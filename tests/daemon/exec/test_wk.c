@@ -1115,6 +1115,67 @@ static void test_outcome_files(void **state)
 	free(xml);
 }
 
+/* A worker's child that moved to a session of its own (setsid) is not in
+ * the worker's process group: it outlived its run (issue 24).  It carries
+ * the worker's HTAT_WORKER mark, so it is SIGKILLed when the run ends; a
+ * process of another run's mark (a sibling worker's) is left alone. */
+static void test_setsid_strays(void **state)
+{
+	struct fx *fx = *state;
+	char other[PATH_MAX];
+	at(fx, "stray-other.pid", other);
+	/* a process that looks like another worker's child: another mark */
+	pid_t sib = fork();
+	assert_true(sib >= 0);
+	if (sib == 0) {
+		static char mark[] = "HTAT_WORKER=1-999999";
+		execle("/bin/sleep", "sleep", "30", (char *)NULL, (char *const[]){mark, NULL});
+		_exit(127);
+	}
+	struct ex_executor *x = local_executor(fx, "ex-stray",
+	                                       "setsid sleep 300 </dev/null >/dev/null 2>&1 &\n"
+	                                       "echo $! > stray.pid\n"
+	                                       "setsid sh -c 'setsid sleep 301 & echo $! > stray2.pid; wait' "
+	                                       "</dev/null >/dev/null 2>&1 &\n"
+	                                       "sleep 0.3\nexit 3",
+	                                       0);
+	char dir[PATH_MAX], err[BASE_ERR_LEN] = "", path[PATH_MAX + 16];
+	struct ex_run *r = NULL;
+	assert_int_equal(ex_start(x, 21, at(fx, "runs/ex-stray", dir), "{}", &r, err), 0);
+	struct ex_event ev;
+	do
+		next_event(x, r, &ev);
+	while (ev.kind != EX_EV_END);
+	assert_false(ev.out.ok);
+	ex_outcome_clear(&ev.out);
+	ex_run_free(r);
+	static const char *const files[] = {"stray.pid", "stray2.pid"};
+	for (int i = 0; i < 2; i++) {
+		snprintf(path, sizeof path, "%s/%s", dir, files[i]);
+		FILE *f = fopen(path, "r");
+		assert_non_null(f);
+		long pid = 0;
+		assert_int_equal(fscanf(f, "%ld", &pid), 1);
+		fclose(f);
+		/* it was SIGKILLed: a zombie of ours (we are the subreaper) or gone */
+		int status = 0;
+		double t0 = mono();
+		pid_t got;
+		while ((got = waitpid((pid_t)pid, &status, WNOHANG)) == 0 && mono() - t0 < 5)
+			usleep(10000);
+		if (got == (pid_t)pid) {
+			if (!WIFSIGNALED(status) || WTERMSIG(status) != SIGKILL)
+				fail_msg("%s %ld ended with status %d, not SIGKILL", files[i], pid, status);
+		} else if (kill((pid_t)pid, 0) == 0) {
+			fail_msg("%s %ld outlived its run", files[i], pid);
+		}
+	}
+	assert_int_equal(kill(sib, 0), 0); /* another run's: alive */
+	kill(sib, SIGKILL);
+	waitpid(sib, NULL, 0);
+	ex_free(x);
+}
+
 /* What a worker leaves as its outputs is input read on htatd's loop
  * (issue 24): a FIFO is refused at once instead of blocking the open, a
  * symbolic link is not followed, a 2 MiB summary.json is refused unread,
@@ -1236,6 +1297,7 @@ int main(void)
 	    cmocka_unit_test(test_executor_cpu_limit),
 	    cmocka_unit_test(test_outcome_files),
 	    cmocka_unit_test(test_hostile_outputs),
+	    cmocka_unit_test(test_setsid_strays),
 	    cmocka_unit_test(test_real_sim),
 	};
 	const char *sim = getenv("HTAT_SIM");
