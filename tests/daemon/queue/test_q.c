@@ -1735,8 +1735,8 @@ int main(void)
 	    cmocka_unit_test_setup_teardown(test_labels_verbatim, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_integrity_and_cascade, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_run_files, fx_setup, fx_teardown),
-	    cmocka_unit_test_setup_teardown(test_readonly_dir, fx_setup, fx_teardown),
 	    cmocka_unit_test_setup_teardown(test_private_files, fx_setup, fx_teardown),
+	    cmocka_unit_test_setup_teardown(test_readonly_dir, fx_setup, fx_teardown), /* last: skipped as root */
 	};
 	if (geteuid() == 0) {
 		struct CMUnitTest *t = &tests[sizeof tests / sizeof *tests - 1];
