@@ -9,6 +9,7 @@
  * The copying and checking are the queue's (q_backup.c); nothing here
  * touches SQLite directly or blocks the loop for more than one step.
  */
+#include <dirent.h>
 #include <errno.h>
 #include <inttypes.h>
 #include <stdio.h>
@@ -40,6 +41,39 @@ static int is_dir(const char *path)
 	return stat(path, &sb) == 0 && S_ISDIR(sb.st_mode);
 }
 
+/* A backup's partial copy is written for seconds, not untouched for this
+ * long: one older is a killed backup's. */
+#define STALE_TMP_S 600
+
+/* Remove what killed backups left in dir: "*.db.tmp" and
+ * "*.db.tmp-journal" untouched for STALE_TMP_S (a backup running beside
+ * writes its own all the time).  How many. */
+static int sweep_stale(const char *dir)
+{
+	DIR *d = opendir(dir);
+	if (!d)
+		return 0;
+	int n = 0;
+	time_t now = time(NULL);
+	struct dirent *e;
+	while ((e = readdir(d)) != NULL) {
+		size_t l = strlen(e->d_name);
+		int tmp = l > 7 && strcmp(e->d_name + l - 7, ".db.tmp") == 0;
+		int jrn = l > 15 && strcmp(e->d_name + l - 15, ".db.tmp-journal") == 0;
+		char path[PATH_MAX];
+		struct stat sb;
+		if ((!tmp && !jrn) || snprintf(path, sizeof path, "%s/%s", dir, e->d_name) >= (int)sizeof path ||
+		    lstat(path, &sb) != 0 || !S_ISREG(sb.st_mode) || now - sb.st_mtime < STALE_TMP_S)
+			continue;
+		if (unlink(path) == 0) {
+			base_log_info("backup: removed %s, left by a backup that did not finish", path);
+			n++;
+		}
+	}
+	closedir(d);
+	return n;
+}
+
 int htd_lock_state(const char *dir, int *fd)
 {
 	char path[PATH_MAX + 16];
@@ -65,6 +99,7 @@ int htd_backup_cli(const struct htd_config *c, const char *file)
 		char name[64];
 		backup_name(name, sizeof name);
 		snprintf(out, sizeof out, "%s/%s", file, name);
+		sweep_stale(file);
 	} else {
 		snprintf(out, sizeof out, "%s", file);
 	}
@@ -124,6 +159,7 @@ int htd_backup_begin(struct htd_state *st, char *err)
 		snprintf(err, BASE_ERR_LEN, "backup_dir %s: %s", dir, strerror(-rc));
 		return rc;
 	}
+	sweep_stale(dir);
 	memset(k, 0, sizeof *k);
 	backup_name(k->file, sizeof k->file);
 	snprintf(k->path, sizeof k->path, "%.4000s/%s", dir, k->file);

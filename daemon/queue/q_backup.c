@@ -82,6 +82,9 @@ static int open_dst(const char *path, char *tmp, size_t tmplen, sqlite3 **dst, c
 {
 	snprintf(tmp, tmplen, "%s.tmp", path);
 	unlink(tmp);
+	char journal[PATH_MAX + 24];
+	snprintf(journal, sizeof journal, "%s-journal", tmp);
+	unlink(journal);                /* an earlier copy's, killed: not this one's */
 	int prc = q__private_file(tmp); /* a copy is as private as the database */
 	if (prc != 0) {
 		*dst = NULL;
@@ -215,6 +218,15 @@ int q_check_file(const char *path, int *version, char *err)
 	static const char *const tables[] = {"runs", "results", "series", "batches", "changes", "idempotency"};
 	if (access(path, R_OK) != 0)
 		return q__error(err, Q_ENOTFOUND, "%s: %s", path, strerror(errno));
+	/* a copy a killed backup left has its hot journal beside: it is not
+	 * whole (opening it read-only said "attempt to write a readonly database") */
+	char journal[PATH_MAX + 16];
+	snprintf(journal, sizeof journal, "%s-journal", path);
+	if (access(journal, F_OK) == 0)
+		return q__error(err, Q_EINVAL,
+		                "%s: an unfinished copy (%s beside it, left by a backup that did not "
+		                "finish): not a backup",
+		                path, journal);
 	sqlite3 *db = NULL;
 	char uri[PATH_MAX + 32], buf[256];
 	snprintf(uri, sizeof uri, "file:%s?mode=ro", path);

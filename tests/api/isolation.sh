@@ -13,7 +13,8 @@
 # address and slowed per address; event streams: a share per token, freed
 # when the client goes or its token is revoked; a tokens file rewritten in
 # place loaded only whole; idle connections without a token from many
-# addresses do not lock real clients out.  Prints TAP lines.
+# addresses do not lock real clients out; what a killed backup leaves is
+# refused as a backup and swept at the next one.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -505,4 +506,41 @@ check "… the idle ones were closed, logged" grep -q 'idle for 2 s without an a
 	"$T_DIR/htatd.log"
 kill "$held" 2>/dev/null
 wait "$held" 2>/dev/null
+htatd_stop
+
+# -- 9. what a killed backup leaves: refused as a backup, swept at the next one ------------------
+rm -rf "$T_DIR/state"
+mkdir -p "$T_DIR/state/backups"
+# a copy with its hot journal, as "kill -9" during a backup leaves it
+"$HTAT_PYTHON" - "$T_DIR/state/backups/htatd-killed.db.tmp" <<'PY'
+import os, sqlite3, sys
+c = sqlite3.connect(sys.argv[1], isolation_level=None)
+c.execute('PRAGMA cache_size = 1')
+c.execute('CREATE TABLE t (x)')
+c.execute('BEGIN')
+for i in range(2000):
+    c.execute('INSERT INTO t VALUES (?)', ('x' * 500,))
+os._exit(0)
+PY
+check "a killed copy has its -journal beside it" test -s "$T_DIR/state/backups/htatd-killed.db.tmp-journal"
+"$HTATD" --restore "$T_DIR/state/backups/htatd-killed.db.tmp" --state-dir "$T_DIR/state-r" 2>"$T_DIR/restore.log"
+eq "htatd --restore of it → exit 1" "$?" 1
+check "… saying it is an unfinished copy (not 'attempt to write a readonly database')" \
+	grep -q 'htatd-killed.db.tmp: an unfinished copy (.*-journal beside it' "$T_DIR/restore.log"
+touch -d '1 hour ago' "$T_DIR/state/backups/htatd-killed.db.tmp" "$T_DIR/state/backups/htatd-killed.db.tmp-journal"
+cp "$T_DIR/state/backups/htatd-killed.db.tmp" "$T_DIR/state/backups/htatd-recent.db.tmp"
+if htatd_start; then ok "htatd starts"; else bail "htatd starts"; fi
+req POST /api/v1/admin/backup
+eq "a backup is started (202)" "$STATUS" 202
+_i=0
+while [ "$(acurl "$BASE/api/v1/admin/backup" | jq -r .state)" = running ] && [ "$_i" -lt 100 ]; do
+	sleep 0.1
+	_i=$((_i + 1))
+done
+eq "… and done" "$(acurl "$BASE/api/v1/admin/backup" | jq -r .state)" done
+check "… the killed backup's copy and journal, an hour old, removed" \
+	sh -c "! ls '$T_DIR/state/backups/htatd-killed.db.tmp'* 2>/dev/null | grep -q ."
+check "… a recent .tmp (a backup running beside) left alone" test -f "$T_DIR/state/backups/htatd-recent.db.tmp"
+check "… logged" grep -q 'backup: removed .*htatd-killed.db.tmp, left by a backup that did not finish' \
+	"$T_DIR/htatd.log"
 htatd_stop
