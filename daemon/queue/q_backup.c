@@ -18,6 +18,8 @@
 #include <string.h>
 #include <unistd.h>
 
+#include <gnutls/crypto.h>
+#include <gnutls/gnutls.h>
 #include <sqlite3.h>
 
 #include "q_int.h"
@@ -59,8 +61,83 @@ static void dir_of(const char *path, char *dir, size_t n)
 		snprintf(dir, n, "%.*s", (int)(slash - path), path);
 }
 
-/* The whole copy in tmp: one file without a WAL, synced, renamed to path. */
-static int seal(sqlite3 **dst, const char *tmp, const char *path, char *err)
+/* The SHA-256 of the file at path in 64 hex digits into hex[65]: 0 or -errno. */
+static int file_sha256(const char *path, char hex[65])
+{
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (fd < 0)
+		return -errno;
+	gnutls_hash_hd_t h;
+	if (gnutls_hash_init(&h, GNUTLS_DIG_SHA256) != 0) {
+		close(fd);
+		return -ENOMEM;
+	}
+	static char buf[1 << 16];
+	ssize_t n;
+	while ((n = read(fd, buf, sizeof buf)) > 0)
+		gnutls_hash(h, buf, (size_t)n);
+	int rc = n < 0 ? -errno : 0;
+	close(fd);
+	unsigned char d[32];
+	gnutls_hash_deinit(h, d);
+	for (int i = 0; i < 32; i++)
+		snprintf(hex + 2 * i, 3, "%02x", d[i]);
+	return rc;
+}
+
+/* Write "HEX  NAME\n" (sha256sum -c reads it) to path.sha256 for the copy
+ * at tmp that becomes path: PRAGMA integrity_check does not see bytes
+ * changed inside a row (a series then holds NaN), the checksum does. */
+static int write_checksum(const char *tmp, const char *path, char *err)
+{
+	char hex[65], side[PATH_MAX + 16], sidetmp[PATH_MAX + 24], line[PATH_MAX + 80];
+	int rc = file_sha256(tmp, hex);
+	if (rc != 0)
+		return q__error(err, Q_ESQL, "%s: %s", tmp, strerror(-rc));
+	const char *base = strrchr(path, '/');
+	snprintf(side, sizeof side, "%s.sha256", path);
+	snprintf(sidetmp, sizeof sidetmp, "%s.tmp", side);
+	snprintf(line, sizeof line, "%s  %s\n", hex, base ? base + 1 : path);
+	int fd = open(sidetmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0600);
+	size_t len = strlen(line);
+	if (fd < 0 || write(fd, line, len) != (ssize_t)len || fsync(fd) != 0 || close(fd) != 0 ||
+	    rename(sidetmp, side) != 0) {
+		rc = q__error(err, Q_ESQL, "%s: %s", side, strerror(errno));
+		unlink(sidetmp);
+		return rc;
+	}
+	return 0;
+}
+
+/* 0 when the file at path has the SHA-256 of path.sha256 (or there is
+ * none: a backup of an older htatd, *checked = 0), else Q_EINVAL. */
+static int verify_checksum(const char *path, int *checked, char *err)
+{
+	char side[PATH_MAX + 16], want[65] = "", hex[65];
+	snprintf(side, sizeof side, "%s.sha256", path);
+	*checked = 0;
+	FILE *f = fopen(side, "r");
+	if (!f)
+		return 0;
+	int got = fscanf(f, "%64[0-9a-f]", want);
+	fclose(f);
+	if (got != 1 || strlen(want) != 64)
+		return q__error(err, Q_EINVAL, "%s: not a SHA-256 line (\"HEX  NAME\")", side);
+	int rc = file_sha256(path, hex);
+	if (rc != 0)
+		return q__error(err, Q_EINVAL, "%s: %s", path, strerror(-rc));
+	if (strcmp(hex, want) != 0)
+		return q__error(err, Q_EINVAL,
+		                "%s: its SHA-256 is not the one written with the backup (%s): the file "
+		                "changed since it was written",
+		                path, side);
+	*checked = 1;
+	return 0;
+}
+
+/* The whole copy in tmp: one file without a WAL, synced, its checksum
+ * beside when sum (a backup, not a restore's copy), renamed to path. */
+static int seal(sqlite3 **dst, const char *tmp, const char *path, int sum, char *err)
 {
 	char *msg = NULL;
 	int rc = sqlite3_exec(*dst, "PRAGMA journal_mode = DELETE", NULL, NULL, &msg);
@@ -73,6 +150,8 @@ static int seal(sqlite3 **dst, const char *tmp, const char *path, char *err)
 		return q__error(err, Q_ESQL, "%s: cannot close the copy", tmp);
 	char dir[PATH_MAX];
 	dir_of(path, dir, sizeof dir);
+	if (sum && (rc = write_checksum(tmp, path, err)) != 0)
+		return rc;
 	if (sync_path(tmp) != 0 || rename(tmp, path) != 0 || sync_path(dir) != 0)
 		return q__error(err, Q_ESQL, "%s: %s", path, strerror(errno));
 	return 0;
@@ -139,7 +218,7 @@ int q_backup_step(struct q_backup *b, int pages, int *left, int *total, char *er
 		unlink(b->tmp);
 		return Q_ESQL;
 	}
-	int src = seal(&b->dst, b->tmp, b->path, err);
+	int src = seal(&b->dst, b->tmp, b->path, 1, err);
 	if (src < 0)
 		unlink(b->tmp);
 	return src < 0 ? src : 0;
@@ -161,7 +240,7 @@ void q_backup_free(struct q_backup *b)
 
 /* Copy the database file src (opened read-only: its writer may go on)
  * into path, in one go. */
-static int copy_file(const char *src_path, const char *path, char *err)
+static int copy_file(const char *src_path, const char *path, int sum, char *err)
 {
 	sqlite3 *src = NULL, *dst = NULL;
 	char tmp[PATH_MAX + 8];
@@ -182,7 +261,7 @@ static int copy_file(const char *src_path, const char *path, char *err)
 	if (brc != SQLITE_DONE || frc != SQLITE_OK)
 		rc = sq_error(dst, brc != SQLITE_DONE ? brc : frc, src_path, err);
 	else
-		rc = seal(&dst, tmp, path, err);
+		rc = seal(&dst, tmp, path, sum, err);
 	sqlite3_close(dst);
 	sqlite3_close(src);
 	if (rc != 0)
@@ -195,7 +274,7 @@ int q_backup_file(const char *db_path, const char *path, char *err)
 {
 	if (access(db_path, R_OK) != 0)
 		return q__error(err, Q_ENOTFOUND, "%s: %s", db_path, strerror(errno));
-	return copy_file(db_path, path, err);
+	return copy_file(db_path, path, 1, err);
 }
 
 /* One text value of sql on db into buf. */
@@ -227,6 +306,12 @@ int q_check_file(const char *path, int *version, char *err)
 		                "%s: an unfinished copy (%s beside it, left by a backup that did not "
 		                "finish): not a backup",
 		                path, journal);
+	/* bytes changed inside a row pass integrity_check: the backup's SHA-256 */
+	int checked = 0; /* a backup of an older htatd has no checksum to verify */
+	int vrc = verify_checksum(path, &checked, err);
+	if (vrc != 0)
+		return vrc;
+	(void)checked;
 	sqlite3 *db = NULL;
 	char uri[PATH_MAX + 32], buf[256];
 	snprintf(uri, sizeof uri, "file:%s?mode=ro", path);
@@ -288,7 +373,7 @@ int q_restore_file(const char *src, const char *db_path, char *kept, size_t kept
 	char tmp[PATH_MAX + 16], side[PATH_MAX + 8];
 	snprintf(tmp, sizeof tmp, "%s.restore", db_path);
 	/* the new file beside the old one first: nothing is replaced yet */
-	if ((rc = copy_file(src, tmp, err)) != 0 || (rc = q_check_file(tmp, NULL, err)) != 0) {
+	if ((rc = copy_file(src, tmp, 0, err)) != 0 || (rc = q_check_file(tmp, NULL, err)) != 0) {
 		unlink(tmp);
 		return rc;
 	}

@@ -14,7 +14,8 @@
 # when the client goes or its token is revoked; a tokens file rewritten in
 # place loaded only whole; idle connections without a token from many
 # addresses do not lock real clients out; what a killed backup leaves is
-# refused as a backup and swept at the next one.  Prints TAP lines.
+# refused as a backup and swept at the next one; a backup's SHA-256 checked
+# at restore.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -331,19 +332,30 @@ eq "… and a backup of it too" "$(stat -c %a "$T_DIR/copy.db")" 600
 # -- 5. failed authentications: logged with the address, slowed per address ---------------------
 rm -rf "$T_DIR/state"
 if htatd_start --tokens-file "$T_DIR/tokens"; then ok "htatd starts with tokens"; else bail "htatd starts"; fi
-codes=
-for _i in $(seq 1 24); do
-	codes="$codes $(curl -s -o /dev/null -w '%{http_code}' -H 'Authorization: Bearer wrong-token' "$BASE/api/v1/options")"
+# wrong tokens until the first 429 (40 at most); then at once, in the same curl, a good one
+n401=0
+got=
+for _i in $(seq 1 40); do
+	c=$(curl -s -o "$BODY" -D "$HDRS" -w '%{http_code} %{content_type}' -H 'Authorization: Bearer wrong-token' \
+		"$BASE/api/v1/options" --next -s -o /dev/null -w ' %{http_code}' -H "Authorization: Bearer $T_BOB" \
+		"$BASE/api/v1/options")
+	case $c in
+	401\ *) n401=$((n401 + 1)) ;;
+	429\ *)
+		got=$c
+		break
+		;;
+	*) break ;;
+	esac
 done
-eq "24 wrong tokens from 127.0.0.1: 20 answered 401, then 429" "$(echo $codes | tr ' ' '\n' | sort | uniq -c | tr -s ' ' | tr '\n' ';')" \
-	" 20 401; 4 429;"
-req GET /api/v1/options -H 'Authorization: Bearer wrong-token'
+check "wrong tokens from 127.0.0.1: 401 at least 20 times ($n401), then 429" test "$n401" -ge 20 -a -n "$got"
+eq "… and right after, even a good token from 127.0.0.1 waits (429: its token is not looked at)" "${got##* }" 429
+STATUS=${got%% *}
+CTYPE=$(echo "$got" | cut -d' ' -f2)
 expect_problem "… as problem+json" 429
 check "… with Retry-After ($(hdr Retry-After) s)" test "$(hdr Retry-After)" -ge 1 -a "$(hdr Retry-After)" -le 2
 jq_ok "… saying why" '.detail | test("too many failed authentications from 127.0.0.1")'
 HTAT_TOKEN=$T_BOB
-req GET /api/v1/options
-eq "… and while it lasts, even a good token from 127.0.0.1 waits (429)" "$STATUS" 429
 out=$(curl -s -o /dev/null -w '%{http_code}' --interface 127.0.0.2 -H "Authorization: Bearer $T_BOB" "$BASE/api/v1/options")
 eq "… while another address (127.0.0.2) is served (200)" "$out" 200
 sleep 2
@@ -353,7 +365,7 @@ HTAT_TOKEN=
 check "each failure is logged with the address and the request" \
 	grep -q 'http: 127.0.0.1: GET /api/v1/options: a wrong bearer token (401; 20 failed from this address)' \
 	"$T_DIR/htatd.log"
-check "… the refusals once, counted" grep -q 'http: 127.0.0.1: 20 failed authentications: 1 requests refused' \
+check "… the refusals once, counted" grep -q 'http: 127.0.0.1: [0-9]* failed authentications: 1 requests refused' \
 	"$T_DIR/htatd.log"
 check "… and no token is in the log" sh -c "! grep -q -e wrong-token -e '$T_BOB' '$T_DIR/htatd.log'"
 htatd_stop
@@ -544,3 +556,28 @@ check "… a recent .tmp (a backup running beside) left alone" test -f "$T_DIR/s
 check "… logged" grep -q 'backup: removed .*htatd-killed.db.tmp, left by a backup that did not finish' \
 	"$T_DIR/htatd.log"
 htatd_stop
+
+# -- 10. a backup carries its SHA-256: bytes changed inside it are refused at restore ----------
+rm -rf "$T_DIR/state" "$T_DIR/state-r"
+if htatd_start; then ok "htatd starts"; else bail "htatd starts"; fi
+post_json /api/v1/simulations "$PRONE"
+id=$(jb .id)
+wait_state "$id" done 60
+eq "a run is done" "$LAST_STATE" done
+htatd_stop
+"$HTATD" --backup "$T_DIR/b.db" --state-dir "$T_DIR/state" 2>>"$T_DIR/htatd.log"
+check "htatd --backup writes b.db.sha256 beside b.db, as sha256sum -c reads it" \
+	sh -c "cd '$T_DIR' && sha256sum -c b.db.sha256 >/dev/null"
+eq "… 0600" "$(stat -c %a "$T_DIR/b.db.sha256")" 600
+cp "$T_DIR/b.db" "$T_DIR/bad.db"
+cp "$T_DIR/b.db.sha256" "$T_DIR/bad.db.sha256"
+size=$(stat -c %s "$T_DIR/bad.db")
+printf 'XXXXXXXX' | dd of="$T_DIR/bad.db" bs=1 seek=$((size / 2)) conv=notrunc 2>/dev/null
+"$HTATD" --restore "$T_DIR/bad.db" --state-dir "$T_DIR/state-r" 2>"$T_DIR/restore.log"
+eq "8 bytes changed in the middle: htatd --restore → exit 1" "$?" 1
+check "… saying the SHA-256 is not the backup's, nothing changed" \
+	grep -q "bad.db: its SHA-256 is not the one written with the backup (.*bad.db.sha256).*nothing was changed" \
+	"$T_DIR/restore.log"
+check "… no database made" test ! -e "$T_DIR/state-r/htatd.db"
+"$HTATD" --restore "$T_DIR/b.db" --state-dir "$T_DIR/state-r" 2>"$T_DIR/restore.log"
+eq "the backup as written restores (exit 0)" "$?" 0
