@@ -1,9 +1,12 @@
 /*
  * api_http.c -- the HTTP server of htatd's API: libmicrohttpd in htatd's
  * own thread (epoll, no internal threads; HTTPS only when a certificate is
- * given), connections and their request deadline, the bearer token and its
- * role (401, 403, 429 from api_auth.c's answers), request bodies and the
- * dispatch through the route table.  A token is never logged.
+ * given), connections and their request deadline (and, with many open,
+ * the idle ones that never authenticated cut), the bearer token and its
+ * role (401, 403, 429 from api_auth.c's answers; failed authentications
+ * logged and slowed per client address), request bodies (ambiguous framing
+ * refused) and the dispatch through the route table.  A token is never
+ * logged.
  *
  * Handlers live in api_sims.c and api_misc.c, the shape of every reply in
  * api_reply.c; nothing here knows what a simulation is.  This file must not block: a request is answered from

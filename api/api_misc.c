@@ -4,7 +4,10 @@
  * changes, the static files of the page and Chart.js from Debian.
  *
  * Event streams are parked (suspended) while there is nothing to send and
- * woken by api_changed(); nothing here blocks or touches a worker.
+ * woken by api_changed(); a token holds at most API_SSE_PER_TOKEN of them,
+ * and a stream ends at once when its client hangs up (api__sse_reap) or
+ * its token is revoked (api__sse_revoke).  Nothing here blocks or touches
+ * a worker.
  */
 #include <errno.h>
 #include <fcntl.h>

@@ -7,7 +7,9 @@
  * (htatd's loop wakes on SIGCHLD), sends SIGKILL when a stopped worker
  * outlives its grace, and turns an end into an outcome with
  * ex_outcome_from_dir plus what only it knows (the rlimits behind
- * SIGXCPU, SIGXFSZ, a refused allocation).  Runs end with htatd: none can
+ * SIGXCPU, SIGXFSZ, a refused allocation); what a worker left running in a
+ * session of its own is found by its HTAT_WORKER mark and killed when the
+ * worker is reaped.  Runs end with htatd: none can
  * be re-attached.  Nothing here touches the database or HTTP, or keeps
  * state outside struct ex_worker and struct local.
  */

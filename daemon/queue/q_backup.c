@@ -6,8 +6,9 @@
  * while another htatd serves the file), the checks of a file before a
  * restore, and the restore itself (a new file renamed over the old one).
  *
- * A copy is written to "<path>.tmp" and renamed to path only when whole,
- * as one file in rollback-journal mode (no -wal beside it).  Nothing here
+ * A copy is written to "<path>.tmp" (0600) and renamed to path only when
+ * whole, as one file in rollback-journal mode (no -wal beside it), its
+ * SHA-256 in "<path>.sha256" beside it, checked before a restore.  Nothing here
  * takes the state directory's lock, logs, or knows about HTTP: htatd.c
  * and htd_backup.c decide when; this file only copies and checks.
  */
