@@ -146,6 +146,7 @@ struct htd_state {
 	int nunrecorded;
 	double unrecorded_at;       /* monotonic s of the last retry */
 	uint64_t spawned, spawn_failures; /* counters for /metrics */
+	double storage_wait_until;        /* monotonic s: no run starts before (a run could not, the disk full) */
 	int lock_fd;                /* the state directory's lock (htatd.lock), -1 = none */
 	int reload;                 /* SIGHUP seen: read the tokens again */
 	struct htd_backup backup;   /* the newest online backup */

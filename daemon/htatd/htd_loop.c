@@ -26,6 +26,7 @@
 #include "sim.h"
 
 #define PROGRESS_WRITE_S 0.25 /* at most one progress write per run this often */
+#define STORAGE_WAIT_S 5      /* after a run could not start on a full disk: no run starts for this long */
 
 static struct htd_live *find_live(struct htd_state *st, int64_t id)
 {
@@ -256,6 +257,18 @@ static void start_run(struct htd_state *st, struct q_claimed *c)
 	}
 	rc = ex_start(st->ex, c->id, dir, c->setup, &r, e);
 	free(c->setup);
+	if ((rc == -ENOSPC || rc == -EDQUOT) && q_requeue(st->q, c->id, 1, err) == 0) {
+		/* the disk is full: no fault of the run's; it waits queued (its
+		 * attempt given back) and no run starts for a while (issue 24:
+		 * every queued run failed spawn_failed) */
+		if (base_mono_s() >= st->storage_wait_until)
+			base_log_warn("run %" PRId64 ": cannot start: %s: it waits queued; runs start again in %d s",
+			              c->id, e, STORAGE_WAIT_S);
+		st->storage_wait_until = base_mono_s() + STORAGE_WAIT_S;
+		base_remove_dir(dir);
+		api_changed(st->api);
+		return;
+	}
 	if (rc != 0) {
 		st->spawn_failures++;
 		base_log_error("run %" PRId64 ": cannot start: %s", c->id, e);
@@ -279,7 +292,7 @@ static void start_run(struct htd_state *st, struct q_claimed *c)
 static void schedule(struct htd_state *st)
 {
 	st->wake_scheduler = 0;
-	while (!st->draining && st->nlive < st->cfg.workers) {
+	while (!st->draining && st->nlive < st->cfg.workers && base_mono_s() >= st->storage_wait_until) {
 		struct q_claimed c;
 		char err[BASE_ERR_LEN] = "";
 		int rc = q_claim(st->q, base_now_ms(), &c, err);

@@ -15,7 +15,8 @@
 # place loaded only whole; idle connections without a token from many
 # addresses do not lock real clients out; what a killed backup leaves is
 # refused as a backup and swept at the next one; a backup's SHA-256 checked
-# at restore.  Prints TAP lines.
+# at restore; a run that cannot start on a full disk waits queued.  Prints
+# TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -581,3 +582,71 @@ check "… saying the SHA-256 is not the backup's, nothing changed" \
 check "… no database made" test ! -e "$T_DIR/state-r/htatd.db"
 "$HTATD" --restore "$T_DIR/b.db" --state-dir "$T_DIR/state-r" 2>"$T_DIR/restore.log"
 eq "the backup as written restores (exit 0)" "$?" 0
+
+# -- 11. a full disk: a run that cannot start waits queued, and starts once there is room -------
+# (an LD_PRELOAD shim: while $HTAT_FULL_TRIGGER exists, creating a run's setup.json is ENOSPC)
+cat >"$T_DIR/full.c" <<'C'
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+static int full(const char *path, int flags)
+{
+	static int (*acc)(const char *, int);
+	if (!acc)
+		acc = (int (*)(const char *, int))dlsym(RTLD_NEXT, "access");
+	const char *t = getenv("HTAT_FULL_TRIGGER");
+	size_t n = strlen(path);
+	int e = errno, r = (flags & O_CREAT) && n >= 11 && strcmp(path + n - 11, "/setup.json") == 0 && t &&
+	                   acc(t, F_OK) == 0;
+	errno = e;
+	return r;
+}
+
+#define OPEN(name)                                                                                       \
+	int name(const char *path, int flags, ...)                                                       \
+	{                                                                                                \
+		static int (*real)(const char *, int, ...);                                              \
+		if (!real)                                                                               \
+			real = (int (*)(const char *, int, ...))dlsym(RTLD_NEXT, #name);                 \
+		va_list ap;                                                                              \
+		va_start(ap, flags);                                                                     \
+		mode_t m = (flags & O_CREAT) ? (mode_t)va_arg(ap, int) : 0;                              \
+		va_end(ap);                                                                              \
+		if (full(path, flags)) {                                                                 \
+			errno = ENOSPC;                                                                  \
+			return -1;                                                                       \
+		}                                                                                        \
+		return real(path, flags, m);                                                             \
+	}
+OPEN(open)
+OPEN(open64)
+C
+if cc -shared -fPIC -o "$T_DIR/full.so" "$T_DIR/full.c" -ldl 2>"$T_DIR/cc.err"; then
+	rm -rf "$T_DIR/state"
+	: >"$T_DIR/full"
+	if HTAT_FULL_TRIGGER=$T_DIR/full LD_PRELOAD=$T_DIR/full.so htatd_start; then
+		ok "htatd starts (with the full-disk shim)"
+	else
+		bail "htatd starts with the shim"
+	fi
+	post_json /api/v1/simulations "$PRONE"
+	id=$(jb .id)
+	sleep 2
+	req GET "/api/v1/simulations/$id"
+	eq "a run that cannot start on a full disk waits queued (not failed spawn_failed)" "$(jb .state)" queued
+	eq "… its attempt given back" "$(jb .attempts)" 0
+	check "… logged" grep -q "run $id: cannot start: .*setup.json: No space left on device: it waits queued" \
+		"$T_DIR/htatd.log"
+	rm -f "$T_DIR/full"
+	wait_state "$id" done 30
+	eq "once there is room, it starts and is done" "$LAST_STATE" done
+	htatd_stop
+else
+	not_ok "cc builds the full-disk shim ($(head -n 1 "$T_DIR/cc.err"))"
+fi
