@@ -14,14 +14,10 @@
  * The check's work grows with the body (up to 1 MiB: about 0.1 s), so a
  * body over API_CHECK_INLINE is checked in a thread of its own while its
  * connection is suspended, and htatd's loop serves everyone else meanwhile
- * (issue 24); api_run resumes the connection once the check has ended and
- * the handler goes on from there.  The hook must be safe to call from
- * another thread (htd_activity_check reads the models only).
+ * (issue 24; api__job_start); the handler goes on from there once the
+ * check has ended.  The hook must be safe to call from another thread
+ * (htd_activity_check reads the models only).
  */
-#include <pthread.h>
-#include <signal.h>
-#include <microhttpd.h>
-#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -34,85 +30,19 @@
 /* Bodies up to this are checked on the loop (a few ms at most). */
 #define API_CHECK_INLINE (64u * 1024)
 
-/* One upload's check in a thread of its own. */
-struct api_job {
-	struct api_job *next; /* the server's list of running checks */
+/* The result of one upload's check in its thread (api__job_start). */
+struct check {
 	struct api_req *r;
-	pthread_t thread;
-	atomic_int ended; /* set by the thread when rc, info and err are filled */
-	int joined;       /* off the server's list, thread joined */
 	int rc;
 	struct sim_activity_info info;
 	char err[BASE_ERR_LEN];
 };
 
-static void *check_thread(void *arg)
+static void check_work(void *arg)
 {
-	struct api_job *j = arg;
-	struct api_server *s = j->r->s;
-	j->rc = s->h.activity_check(s->h.ud, j->r->body, j->r->len, &j->info, j->err);
-	atomic_store(&j->ended, 1);
-	return NULL;
-}
-
-/* Start r's check in a thread, its connection suspended: 0, or -1 when no
- * thread could be made (the caller checks on the loop). */
-static int check_off_loop(struct api_req *r)
-{
-	struct api_job *j = base_xcalloc(1, sizeof *j);
-	j->r = r;
-	atomic_init(&j->ended, 0);
-	sigset_t all, old;
-	sigfillset(&all);
-	pthread_sigmask(SIG_SETMASK, &all, &old); /* signals stay the loop's */
-	int rc = pthread_create(&j->thread, NULL, check_thread, j);
-	pthread_sigmask(SIG_SETMASK, &old, NULL);
-	if (rc != 0) {
-		free(j);
-		return -1;
-	}
-	r->job = j;
-	j->next = r->s->jobs;
-	r->s->jobs = j;
-	MHD_suspend_connection(r->c);
-	return 0;
-}
-
-/* Join j and take it off s's list. */
-static void job_join(struct api_server *s, struct api_job *j)
-{
-	pthread_join(j->thread, NULL);
-	j->joined = 1;
-	for (struct api_job **p = &s->jobs; *p; p = &(*p)->next)
-		if (*p == j) {
-			*p = j->next;
-			break;
-		}
-}
-
-void api__jobs_poll(struct api_server *s)
-{
-	for (struct api_job *j = s->jobs, *next; j; j = next) {
-		next = j->next;
-		if (atomic_load(&j->ended)) {
-			job_join(s, j);
-			MHD_resume_connection(j->r->c);
-		}
-	}
-}
-
-void api__jobs_stop(struct api_server *s)
-{
-	while (s->jobs) {
-		struct api_job *j = s->jobs;
-		job_join(s, j);
-		MHD_resume_connection(j->r->c);
-	}
-}
-
-void api__job_free(struct api_job *j)
-{
-	free(j); /* only ever freed joined: a request is not completed while suspended */
+	struct check *c = arg;
+	struct api_server *s = c->r->s;
+	c->rc = s->h.activity_check(s->h.ud, c->r->body, c->r->len, &c->info, c->err);
 }
 
 /* 1 when name is a built-in activity's. */
@@ -202,9 +132,10 @@ int api_activities_post(struct api_req *r)
 	char err[BASE_ERR_LEN] = "";
 	if (r->job) {
 		/* resumed: the check has ended in its thread */
-		if (r->job->rc != 0)
-			return api_problem(r, 400, "body", "%s", r->job->err);
-		info = r->job->info;
+		const struct check *c = api__job_arg(r->job);
+		if (c->rc != 0)
+			return api_problem(r, 400, "body", "%s", c->err);
+		info = c->info;
 	} else {
 		if (api_query_only(r, allowed, &rv) != 0)
 			return rv;
@@ -214,8 +145,13 @@ int api_activities_post(struct api_req *r)
 			return api_problem(r, 503, NULL, "htatd is shutting down");
 		if (!r->s->h.activity_check)
 			return api_problem(r, 404, NULL, "this server keeps no activities");
-		if (r->len > API_CHECK_INLINE && check_off_loop(r) == 0)
-			return 0; /* answered when resumed */
+		if (r->len > API_CHECK_INLINE) {
+			struct check *c = base_xcalloc(1, sizeof *c);
+			c->r = r;
+			if (api__job_start(r, check_work, c, free, api_activities_post) == 0)
+				return 0; /* answered when resumed */
+			free(c);
+		}
 		if (r->s->h.activity_check(r->s->h.ud, r->body, r->len, &info, err) != 0)
 			return api_problem(r, 400, "body", "%s", err);
 	}

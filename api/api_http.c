@@ -373,8 +373,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		k->busy = 1; /* the whole request is in */
 	if (r->replied)
 		return MHD_YES;
-	if (r->job) /* back from its upload's check in a thread: the handler goes on */
-		return api_activities_post(r) == 0 ? MHD_YES : MHD_NO;
+	if (r->job) /* back from its work in a thread: its handler goes on */
+		return api__job_resume(r) == 0 ? MHD_YES : MHD_NO;
 	return dispatch(r) == 0 ? MHD_YES : MHD_NO;
 }
 

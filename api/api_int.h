@@ -66,7 +66,7 @@ struct api_server {
 	struct api_conn *conns;    /* open connections, for the request deadline (api_http.c) */
 	int nconns;                /* how many */
 	struct api_authfail fails[API_AUTHFAIL_SLOTS]; /* failed authentications by address */
-	struct api_job *jobs; /* checks of uploads running in threads of their own (api_activities.c) */
+	struct api_job *jobs;                          /* work running in threads of its own (api__job_start) */
 	struct {
 		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
 		double sum;                       /* seconds */
@@ -93,7 +93,7 @@ struct api_req {
 	struct api_quota quota; /* the token's quotas (max_queued 0 = none) */
 	int retry_after;    /* > 0: a problem reply gets Retry-After: this many s */
 	int close;          /* the reply closes the connection (Connection: close) */
-	struct api_job *job;         /* its upload's check, off the loop (api_activities.c); freed with r */
+	struct api_job *job;         /* its work off the loop (api__job_start); freed with r */
 	char idem[Q_NAME_LEN + 208]; /* the Idempotency-Key as stored: "who:key", scoped to the token */
 };
 
@@ -159,12 +159,28 @@ int api_q_error(struct api_req *r, int code, const char *err);
  * submitter whose token submitted it. */
 int api_may_touch(const struct api_req *r, json_t *run);
 
-/* api_activities.c: the checks of uploads that ended in their threads:
- * each joined and its connection resumed (its handler then replies). */
+/* api_reply.c: work whose time grows with what a user sent (an upload's
+ * check, a workbook of many runs) in a thread of its own, r's connection
+ * suspended meanwhile: work(arg) runs there (it must not touch the
+ * database, the connection or the log), then the loop resumes r and calls
+ * resume(r), which finds arg with api__job_arg(r->job) and replies.
+ * free_arg(arg) when r is freed.  0, or -1 when no thread could be made
+ * (nothing started: the caller does the work itself). */
+int api__job_start(struct api_req *r, void (*work)(void *), void *arg, void (*free_arg)(void *),
+                   int (*resume)(struct api_req *));
+/* The same with step(arg) first, on the loop, one call a turn (bounded
+ * work, such as reading a few rows): 1 while more is left, 0 to start the
+ * thread, -1 to resume at once (arg says why). */
+int api__job_start_stepped(struct api_req *r, int (*step)(void *), void (*work)(void *), void *arg,
+                           void (*free_arg)(void *), int (*resume)(struct api_req *));
+void *api__job_arg(const struct api_job *j);
+/* The resume handler of j (api_http.c calls it when r comes back). */
+int api__job_resume(struct api_req *r);
+/* The jobs that ended: each joined and its connection resumed. */
 void api__jobs_poll(struct api_server *s);
-/* api_activities.c: wait for every check still running (htatd stops). */
+/* Wait for every job still running (htatd stops). */
 void api__jobs_stop(struct api_server *s);
-/* api_activities.c: free r's job (ended) with r. */
+/* Free r's job (ended) with r; NULL is a no-op. */
 void api__job_free(struct api_job *j);
 
 /* api_misc.c: end the event streams of tokens that from has and to has

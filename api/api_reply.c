@@ -5,8 +5,13 @@
  *
  * Every handler (api_sims.c, api_misc.c, api_export.c) and the server
  * (api_http.c) reply through here; this file calls no other file of api/.
+ * Also the work a handler hands to a thread of its own, its connection
+ * suspended (api__job_start: uploads' checks, workbooks of many runs).
  */
 #include <microhttpd.h>
+#include <pthread.h>
+#include <signal.h>
+#include <stdatomic.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -399,4 +404,133 @@ int api_q_error(struct api_req *r, int code, const char *err)
 		base_log_error("%s: %s: %s", __func__, q_errname(code), err ? err : "");
 		return api_problem(r, 500, NULL, "internal error: %s", q_strerror(code));
 	}
+}
+
+/* ------------------------------------------------------------------------ */
+/* Work off the loop (api_int.h: api__job_start)                             */
+/* ------------------------------------------------------------------------ */
+
+struct api_job {
+	struct api_job *next; /* the server's list of running jobs */
+	struct api_req *r;
+	pthread_t thread;
+	atomic_int ended;    /* set by the thread once work(arg) returned */
+	int started;         /* the thread was made */
+	int (*step)(void *); /* NULL, or a loop turn's bounded part before the thread: 1 more, 0 done, -1 failed */
+	void (*work)(void *);
+	void *arg;
+	void (*free_arg)(void *);
+	int (*resume)(struct api_req *);
+};
+
+static void *job_thread(void *p)
+{
+	struct api_job *j = p;
+	j->work(j->arg);
+	atomic_store(&j->ended, 1);
+	return NULL;
+}
+
+/* Make j's thread: 0, or -1. */
+static int job_thread_start(struct api_job *j)
+{
+	sigset_t all, old;
+	sigfillset(&all);
+	pthread_sigmask(SIG_SETMASK, &all, &old); /* signals stay the loop's */
+	int rc = pthread_create(&j->thread, NULL, job_thread, j);
+	pthread_sigmask(SIG_SETMASK, &old, NULL);
+	j->started = rc == 0;
+	return rc == 0 ? 0 : -1;
+}
+
+int api__job_start(struct api_req *r, void (*work)(void *), void *arg, void (*free_arg)(void *),
+                   int (*resume)(struct api_req *))
+{
+	return api__job_start_stepped(r, NULL, work, arg, free_arg, resume);
+}
+
+int api__job_start_stepped(struct api_req *r, int (*step)(void *), void (*work)(void *), void *arg,
+                           void (*free_arg)(void *), int (*resume)(struct api_req *))
+{
+	struct api_job *j = base_xcalloc(1, sizeof *j);
+	j->r = r;
+	j->step = step;
+	j->work = work;
+	j->arg = arg;
+	j->free_arg = free_arg;
+	j->resume = resume;
+	atomic_init(&j->ended, 0);
+	if (!step && job_thread_start(j) != 0) {
+		free(j);
+		return -1;
+	}
+	r->job = j;
+	j->next = r->s->jobs;
+	r->s->jobs = j;
+	MHD_suspend_connection(r->c);
+	return 0;
+}
+
+void *api__job_arg(const struct api_job *j)
+{
+	return j->arg;
+}
+
+int api__job_resume(struct api_req *r)
+{
+	return r->job->resume(r);
+}
+
+/* Join j (when it had a thread) and take it off s's list. */
+static void job_join(struct api_server *s, struct api_job *j)
+{
+	if (j->started)
+		pthread_join(j->thread, NULL);
+	for (struct api_job **p = &s->jobs; *p; p = &(*p)->next)
+		if (*p == j) {
+			*p = j->next;
+			break;
+		}
+}
+
+void api__jobs_poll(struct api_server *s)
+{
+	for (struct api_job *j = s->jobs, *next; j; j = next) {
+		next = j->next;
+		if (j->step && !j->started && !atomic_load(&j->ended)) {
+			/* its bounded part of this turn; then the thread (or, without
+			 * one, the work here) */
+			int rc = j->step(j->arg);
+			if (rc == 0 && job_thread_start(j) != 0) {
+				j->work(j->arg);
+				atomic_store(&j->ended, 1);
+			} else if (rc < 0) {
+				atomic_store(&j->ended, 1);
+			}
+		}
+		if (atomic_load(&j->ended)) {
+			job_join(s, j);
+			MHD_resume_connection(j->r->c);
+		}
+	}
+}
+
+void api__jobs_stop(struct api_server *s)
+{
+	while (s->jobs) {
+		struct api_job *j = s->jobs;
+		if (!j->started)
+			atomic_store(&j->ended, 1); /* its steps not done: resume() sees it (the reply is an error) */
+		job_join(s, j);
+		MHD_resume_connection(j->r->c);
+	}
+}
+
+void api__job_free(struct api_job *j)
+{
+	if (!j)
+		return; /* a job is only freed joined: a request is not completed while suspended */
+	if (j->free_arg)
+		j->free_arg(j->arg);
+	free(j);
 }

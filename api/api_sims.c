@@ -786,77 +786,138 @@ int api_export_csv_get(struct api_req *r)
 
 /* GET /api/v1/export.xlsx?ids=…|batch=…: a Summary sheet and the series of
  * the first API_MAX_SERIES_SHEETS done runs, one sheet each. */
-int api_export_xlsx_get(struct api_req *r)
-{
-	int rv = 0;
+/* A workbook written in a thread of its own (api__job_start): its runs,
+ * series and timelines read from the database on the loop, then given to
+ * the thread; data (len bytes) the finished file, or rc < 0 and err. */
+struct xlsx_job {
+	struct q_db *q; /* read on the loop only (xlsx_step) */
+	size_t next;    /* the next run to read */
+	int sheets, timelines;
 	json_t *runs;
-	if (export_runs(r, &runs, &rv) != 0)
-		return rv;
-	size_t n = json_array_size(runs);
-	struct q_series **series = base_xcalloc(n, sizeof *series);
-	int sheets = 0;
-	char err[BASE_ERR_LEN] = "";
-	for (size_t i = 0; i < n && sheets < API_MAX_SERIES_SHEETS; i++) {
-		json_t *run = json_array_get(runs, i);
-		const char *st = json_string_value(json_object_get(run, "state"));
-		if (!st || strcmp(st, "done") != 0)
-			continue;
-		if (q_series_get(r->s->q, json_integer_value(json_object_get(run, "id")), &series[i], err) == 0)
-			sheets++;
+	struct q_series **series;
+	struct api_timeline **tl;
+	size_t n;
+	int rc;
+	char err[BASE_ERR_LEN];
+	char *data;
+	size_t len;
+};
+
+static void xlsx_job_free(void *arg)
+{
+	struct xlsx_job *x = arg;
+	for (size_t i = 0; i < x->n; i++) {
+		q_series_free(x->series[i]);
+		api_timeline_free(x->tl[i]);
 	}
-	struct api_timeline **tl = base_xcalloc(n, sizeof *tl);
-	int rc = 0;
-	for (size_t i = 0, k = 0; i < n && k < API_MAX_TIMELINE_RUNS && rc >= 0; i++) {
-		json_t *run = json_array_get(runs, i);
-		const char *st = json_string_value(json_object_get(run, "state"));
-		if (st && strcmp(st, "done") == 0 && json_object_get(json_object_get(run, "setup"), "mission"))
-			rc = api_run_timeline(r->s->q, json_integer_value(json_object_get(run, "id")), &tl[i], err);
-		k += tl[i] != NULL;
-	}
+	free(x->series);
+	free(x->tl);
+	json_decref(x->runs);
+	free(x->data);
+	free(x);
+}
+
+/* The workbook into x->data: a temporary file, read back, removed. */
+static void xlsx_work(void *arg)
+{
+	struct xlsx_job *x = arg;
 	const char *tmp = getenv("TMPDIR");
 	char path[PATH_MAX];
 	snprintf(path, sizeof path, "%s/htatd-export-XXXXXX", tmp && *tmp ? tmp : "/tmp");
-	int fd = rc >= 0 ? mkstemp(path) : -1;
-	if (fd >= 0) {
-		close(fd);
-		rc = api_export_xlsx(runs, series, tl, API_MAX_SERIES_SHEETS, path, err);
-	} else if (rc >= 0) {
-		rc = -1;
-		snprintf(err, sizeof err, "cannot create a temporary file: %s", strerror(errno));
+	int fd = mkstemp(path);
+	if (fd < 0) {
+		x->rc = -1;
+		snprintf(x->err, sizeof x->err, "cannot create a temporary file: %s", strerror(errno));
+		return;
 	}
-	for (size_t i = 0; i < n; i++) {
-		q_series_free(series[i]);
-		api_timeline_free(tl[i]);
-	}
-	free(series);
-	free(tl);
-	json_decref(runs);
-	char *data = NULL;
-	size_t len = 0;
-	if (rc == 0) {
+	close(fd);
+	x->rc = api_export_xlsx(x->runs, x->series, x->tl, API_MAX_SERIES_SHEETS, path, x->err);
+	if (x->rc == 0) {
 		FILE *f = fopen(path, "rb");
 		if (f && fseek(f, 0, SEEK_END) == 0) {
 			long sz = ftell(f);
 			if (sz > 0 && fseek(f, 0, SEEK_SET) == 0) {
-				data = base_xmalloc((size_t)sz);
-				len = fread(data, 1, (size_t)sz, f);
-				if (len != (size_t)sz) {
-					free(data);
-					data = NULL;
+				x->data = base_xmalloc((size_t)sz);
+				x->len = fread(x->data, 1, (size_t)sz, f);
+				if (x->len != (size_t)sz) {
+					free(x->data);
+					x->data = NULL;
 				}
 			}
 		}
 		if (f)
 			fclose(f);
 	}
-	if (fd >= 0)
-		unlink(path);
-	if (!data) {
-		base_log_error("%s: %s", __func__, *err ? err : "cannot read the workbook back");
-		return api_problem(r, 500, NULL, "cannot write the workbook: %s", *err ? err : "read failed");
+	unlink(path);
+}
+
+/* Runs read from the database per loop turn (a walking run's series: about
+ * 3 ms), so that no turn holds the loop long. */
+#define XLSX_RUNS_PER_TURN 8
+
+/* A turn's part of x's reads (api__job_start_stepped): 1 while more runs
+ * are left, 0 once all are read, -1 when a timeline could not be (err). */
+static int xlsx_step(void *arg)
+{
+	struct xlsx_job *x = arg;
+	char err[BASE_ERR_LEN] = "";
+	for (int k = 0; k < XLSX_RUNS_PER_TURN && x->next < x->n; k++, x->next++) {
+		size_t i = x->next;
+		json_t *run = json_array_get(x->runs, i);
+		const char *st = json_string_value(json_object_get(run, "state"));
+		if (!st || strcmp(st, "done") != 0)
+			continue;
+		int64_t id = json_integer_value(json_object_get(run, "id"));
+		if (x->sheets < API_MAX_SERIES_SHEETS && q_series_get(x->q, id, &x->series[i], err) == 0)
+			x->sheets++;
+		if (x->timelines < API_MAX_TIMELINE_RUNS && json_object_get(json_object_get(run, "setup"), "mission")) {
+			if (api_run_timeline(x->q, id, &x->tl[i], err) < 0) {
+				snprintf(x->err, sizeof x->err, "%s", err);
+				return -1;
+			}
+			x->timelines += x->tl[i] != NULL;
+		}
 	}
-	return api_reply_bytes(r, 200, "application/vnd.openxmlformats-officedocument.spreadsheetml.sheet", data, len,
-			       "htat-export.xlsx");
+	return x->next < x->n ? 1 : 0;
+}
+
+/* The reply once x is done (on the loop, in the thread's place or after it). */
+static int xlsx_reply(struct api_req *r, struct xlsx_job *x)
+{
+	if (!x->data) {
+		base_log_error("%s: %s", __func__, *x->err ? x->err : "cannot read the workbook back");
+		return api_problem(r, 500, NULL, "cannot write the workbook: %s", *x->err ? x->err : "read failed");
+	}
+	char *data = x->data;
+	x->data = NULL;
+	return api_reply_bytes(r, 200, "application/vnd.openxmlformats-officedocument.spreadsheetml.sheet", data,
+	                       x->len, "htat-export.xlsx");
+}
+
+static int xlsx_resume(struct api_req *r)
+{
+	return xlsx_reply(r, api__job_arg(r->job));
+}
+
+/* GET /api/v1/export.xlsx: the database read a few runs a loop turn, the
+ * workbook written in a thread (its zip compression took the loop 9 s for
+ * 100 walking runs: issue 24) while everyone else is served. */
+int api_export_xlsx_get(struct api_req *r)
+{
+	int rv = 0;
+	json_t *runs;
+	if (export_runs(r, &runs, &rv) != 0)
+		return rv;
+	struct xlsx_job *x = base_xcalloc(1, sizeof *x);
+	x->q = r->s->q;
+	x->runs = runs;
+	x->n = json_array_size(runs);
+	x->series = base_xcalloc(x->n, sizeof *x->series);
+	x->tl = base_xcalloc(x->n, sizeof *x->tl);
+	if (api__job_start_stepped(r, xlsx_step, xlsx_work, x, xlsx_job_free, xlsx_resume) == 0)
+		return 0; /* read a few runs a turn, written in a thread, answered when resumed */
+	xlsx_job_free(x);
+	return api_problem(r, 500, NULL, "cannot start the workbook");
 }
 
 /* For api_population.c (api_int.h): the prelude of a POST, its priority,

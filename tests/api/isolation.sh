@@ -15,8 +15,8 @@
 # place loaded only whole; idle connections without a token from many
 # addresses do not lock real clients out; what a killed backup leaves is
 # refused as a backup and swept at the next one; a backup's SHA-256 checked
-# at restore; a run that cannot start on a full disk waits queued.  Prints
-# TAP lines.
+# at restore; a run that cannot start on a full disk waits queued; a
+# workbook of 100 runs written while /healthz answers.  Prints TAP lines.
 . "$(dirname "$0")/lib.sh"
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
@@ -650,3 +650,28 @@ if cc -shared -fPIC -o "$T_DIR/full.so" "$T_DIR/full.c" -ldl 2>"$T_DIR/cc.err"; 
 else
 	not_ok "cc builds the full-disk shim ($(head -n 1 "$T_DIR/cc.err"))"
 fi
+
+# -- 12. a workbook of 100 walking runs is written off the loop --------------------------------
+rm -rf "$T_DIR/state"
+HTAT_WORKERS=2
+if htatd_start --tokens-file "$T_DIR/tokens"; then ok "htatd starts with tokens"; else bail "htatd starts"; fi
+HTAT_TOKEN=$T_CAROL
+post_json /api/v1/simulations "$(awk -v s="$WALK" 'BEGIN { printf "{\"simulations\": ["; for (i = 0; i < 100; i++) printf "%s%s", i ? "," : "", s; printf "]}" }')"
+B=$(jb .batch_id)
+if wait_batch "$B" 100 300; then ok "100 walking runs are done"; else not_ok "100 walking runs are done ($LAST_COUNTS)"; fi
+# a read token is enough to ask for it
+: >"$T_DIR/xlsx.code"
+curl -s -o "$T_DIR/x.xlsx" -w '%{http_code}' --max-time 120 -H "Authorization: Bearer $T_CAROL" \
+	"$BASE/api/v1/export.xlsx?batch=$B" >"$T_DIR/xlsx.code" &
+up=$!
+worst=$(healthz_max "$T_DIR/xlsx.code")
+wait "$up"
+eq "GET /api/v1/export.xlsx?batch=B of the 100 runs → 200" "$(cat "$T_DIR/xlsx.code")" 200
+check "… a workbook ($(wc -c <"$T_DIR/x.xlsx") bytes, a zip)" sh -c "head -c 2 '$T_DIR/x.xlsx' | grep -q PK"
+if [ "$worst" != fail ] && [ "$worst" -le 100 ]; then
+	ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+else
+	not_ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+fi
+HTAT_TOKEN=
+htatd_stop
