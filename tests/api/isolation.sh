@@ -21,6 +21,13 @@
 
 if [ ! -x "$HTATD" ]; then bail "$HTATD is built"; fi
 
+# /healthz must answer within 100 ms while each case runs; a sanitizer
+# build is several times slower at everything, so there 400 ms
+case ${HTAT_SANITIZE:-} in
+'' | 0) LIMIT_MS=100 ;;
+*) LIMIT_MS=400 ;;
+esac
+
 # healthz_max FILE: poll /healthz until FILE is not empty (what a
 # request in the background writes when it ends; at least 5 times); prints
 # the slowest answer in ms, or "fail" when one was not 200.
@@ -78,10 +85,10 @@ for f in labels labels-dup; do
 	worst=$(healthz_max "$T_DIR/$f.code")
 	wait "$up"
 	eq "an upload of $f.sto is refused with 400" "$(cat "$T_DIR/$f.code")" 400
-	if [ "$worst" != fail ] && [ "$worst" -le 100 ]; then
-		ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+	if [ "$worst" != fail ] && [ "$worst" -le "$LIMIT_MS" ]; then
+		ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 	else
-		not_ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+		not_ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 	fi
 done
 check "… the duplicate named at its line and column" \
@@ -110,10 +117,10 @@ worst=$(healthz_max "$T_DIR/walk400.code")
 wait "$up"
 eq "walk.sto at 400 Hz ($(wc -c <"$T_DIR/walk400.sto") bytes) is stored (201)" "$(cat "$T_DIR/walk400.code")" 201
 check "… with its rows ($(jq .rows "$T_DIR/walk400.out"))" test "$(jq .rows "$T_DIR/walk400.out")" -gt 400
-if [ "$worst" != fail ] && [ "$worst" -le 100 ]; then
-	ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+if [ "$worst" != fail ] && [ "$worst" -le "$LIMIT_MS" ]; then
+	ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 else
-	not_ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+	not_ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 fi
 htatd_stop
 
@@ -143,10 +150,10 @@ for c in fifo-summary fifo-series link-summary big-summary empty-summary; do
 	worst=$(healthz_max "$T_DIR/$c.state")
 	wait "$w"
 	eq "$c: the run fails" "$(cat "$T_DIR/$c.state")" failed
-	if [ "$worst" != fail ] && [ "$worst" -le 100 ]; then
-		ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+	if [ "$worst" != fail ] && [ "$worst" -le "$LIMIT_MS" ]; then
+		ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 	else
-		not_ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+		not_ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 	fi
 	req GET "/api/v1/simulations/$id"
 	case $c in
@@ -505,7 +512,7 @@ held=$!
 sleep 2
 set -- $(client 127.0.0.9 "$T_CAROL")
 eq "512 idle connections from 2 addresses: a client from a third answered every time" "$1" 0
-check "… /healthz within 100 ms meanwhile (slowest $2 ms)" test "$2" -le 100
+check "… /healthz within ${LIMIT_MS} ms meanwhile (slowest $2 ms)" test "$2" -le "$LIMIT_MS"
 kill "$held" 2>/dev/null
 wait "$held" 2>/dev/null
 # eight addresses of 64 each: all 512 of htatd's; the idle ones without a token are closed after 2 s
@@ -514,7 +521,7 @@ held=$!
 sleep 4
 set -- $(client 127.0.0.9 "$T_CAROL")
 eq "512 idle connections from 8 addresses: a client from a ninth answered every time (after 4 s)" "$1" 0
-check "… /healthz within 100 ms meanwhile (slowest $2 ms)" test "$2" -le 100
+check "… /healthz within ${LIMIT_MS} ms meanwhile (slowest $2 ms)" test "$2" -le "$LIMIT_MS"
 check "… the idle ones were closed, logged" grep -q 'idle for 2 s without an authenticated request closed' \
 	"$T_DIR/htatd.log"
 kill "$held" 2>/dev/null
@@ -627,7 +634,19 @@ static int full(const char *path, int flags)
 OPEN(open)
 OPEN(open64)
 C
-if cc -shared -fPIC -o "$T_DIR/full.so" "$T_DIR/full.c" -ldl 2>"$T_DIR/cc.err"; then
+SHIM_WHY=
+case ${HTAT_SANITIZE:-} in
+*address* | 1)
+	# an ASan htatd refuses to start with a library preloaded ahead of ASan's runtime
+	SHIM_WHY="AddressSanitizer build (HTAT_SANITIZE=$HTAT_SANITIZE): the LD_PRELOAD shim cannot be loaded ahead of ASan's runtime"
+	;;
+esac
+if [ -n "$SHIM_WHY" ]; then
+	for c in "htatd starts (with the full-disk shim)" "a run that cannot start on a full disk waits queued" \
+		"… its attempt given back" "… logged" "once there is room, it starts and is done"; do
+		skip "$c" "$SHIM_WHY"
+	done
+elif cc -shared -fPIC -o "$T_DIR/full.so" "$T_DIR/full.c" -ldl 2>"$T_DIR/cc.err"; then
 	rm -rf "$T_DIR/state"
 	: >"$T_DIR/full"
 	if HTAT_FULL_TRIGGER=$T_DIR/full LD_PRELOAD=$T_DIR/full.so htatd_start; then
@@ -668,10 +687,10 @@ worst=$(healthz_max "$T_DIR/xlsx.code")
 wait "$up"
 eq "GET /api/v1/export.xlsx?batch=B of the 100 runs → 200" "$(cat "$T_DIR/xlsx.code")" 200
 check "… a workbook ($(wc -c <"$T_DIR/x.xlsx") bytes, a zip)" sh -c "head -c 2 '$T_DIR/x.xlsx' | grep -q PK"
-if [ "$worst" != fail ] && [ "$worst" -le 100 ]; then
-	ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+if [ "$worst" != fail ] && [ "$worst" -le "$LIMIT_MS" ]; then
+	ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 else
-	not_ok "… while /healthz answers within 100 ms (slowest ${worst} ms)"
+	not_ok "… while /healthz answers within ${LIMIT_MS} ms (slowest ${worst} ms)"
 fi
 HTAT_TOKEN=
 htatd_stop
