@@ -69,11 +69,15 @@ struct api_hooks {
  * runs, backups).  Ordered: a higher role may do what a lower one may. */
 enum api_role { API_ROLE_NONE = 0, API_ROLE_READ, API_ROLE_SUBMIT, API_ROLE_ADMIN };
 
+/* The highest priority of a run ("priority" 0 to 9, higher runs first). */
+#define API_MAX_PRIORITY 9
+
 /* A token's quotas (the defaults come from the config). */
 struct api_quota {
 	int64_t max_queued; /* most runs queued or running at once */
 	double rate;        /* requests per second (token bucket refill); 0 = no limit */
 	double burst;       /* requests in the bucket when full */
+	int max_priority;   /* the highest "priority" its submissions may give (0 to 9) */
 };
 
 struct api_auth; /* opaque: the tokens (api_auth.c) */
@@ -81,9 +85,10 @@ struct api_auth; /* opaque: the tokens (api_auth.c) */
 /* "read", "submit", "admin" ("none" otherwise); static. */
 const char *api_role_name(enum api_role r);
 /* The tokens of the tokens file (lines "name role sha256-hex [max_queued=N]
- * [rate=R] [burst=B]", # comments; NULL or "" = no file) plus single (a
- * token itself, NULL = none) as an admin named "default", the quotas not
- * given on a line from defaults.  A new table (api_auth_free), or NULL
+ * [rate=R] [burst=B] [max_priority=P]", # comments; NULL or "" = no file)
+ * plus single (a token itself, NULL = none) as an admin named "default",
+ * the quotas not given on a line from defaults (an admin's max_priority
+ * from none: 9).  A new table (api_auth_free), or NULL
  * with err naming the file and the line. */
 struct api_auth *api_auth_load(const char *tokens_file, const char *single, const struct api_quota *defaults,
 			       char *err);
@@ -104,6 +109,16 @@ struct api_config {
 };
 
 struct api_server; /* opaque: api_http.c */
+
+/* The TLS versions and suites htatd serves (a GnuTLS priority string):
+ * TLS 1.2 and 1.3 only, key exchanges with forward secrecy only (no static
+ * RSA), no CBC with SHA-1. */
+#define API_TLS_PRIORITIES "SECURE:-VERS-ALL:+VERS-TLS1.3:+VERS-TLS1.2:-RSA:-SHA1:-AES-128-CBC:-AES-256-CBC"
+
+/* 0 when the PEM certificate chain cert and private key key make a
+ * credential GnuTLS can serve (the key is the certificate's), else -1 with
+ * err saying why ("the private key does not match the certificate"). */
+int api_tls_check(const char *cert, const char *key, char *err);
 
 /* Bind and start serving.  NULL with err on failure (address in use, ...). */
 struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const struct api_hooks *hooks,

@@ -10,6 +10,13 @@
  * keeps its first body: the same body again is a replay (200), another
  * one 409.  Setups name an uploaded activity "custom:NAME".  Nothing here
  * computes frames (the daemon does, told by activity_added).
+ *
+ * The check's work grows with the body (up to 1 MiB: about 0.1 s), so a
+ * body over API_CHECK_INLINE is checked in a thread of its own while its
+ * connection is suspended, and htatd's loop serves everyone else meanwhile
+ * (issue 24; api__job_start); the handler goes on from there once the
+ * check has ended.  The hook must be safe to call from another thread
+ * (htd_activity_check reads the models only).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,6 +26,24 @@
 #include "api_int.h"
 #include "base.h"
 #include "sim.h"
+
+/* Bodies up to this are checked on the loop (a few ms at most). */
+#define API_CHECK_INLINE (64u * 1024)
+
+/* The result of one upload's check in its thread (api__job_start). */
+struct check {
+	struct api_req *r;
+	int rc;
+	struct sim_activity_info info;
+	char err[BASE_ERR_LEN];
+};
+
+static void check_work(void *arg)
+{
+	struct check *c = arg;
+	struct api_server *s = c->r->s;
+	c->rc = s->h.activity_check(s->h.ud, c->r->body, c->r->len, &c->info, c->err);
+}
 
 /* 1 when name is a built-in activity's. */
 static int builtin(const char *name)
@@ -102,19 +127,34 @@ int api_activities_post(struct api_req *r)
 {
 	int rv = 0;
 	static const char *const allowed[] = {"name", NULL};
-	if (api_query_only(r, allowed, &rv) != 0)
-		return rv;
 	const char *name = api_query(r, "name");
-	if (check_name(r, name, &rv) != 0 || check_body(r, &rv) != 0)
-		return rv;
-	if (r->s->draining)
-		return api_problem(r, 503, NULL, "htatd is shutting down");
-	if (!r->s->h.activity_check)
-		return api_problem(r, 404, NULL, "this server keeps no activities");
 	struct sim_activity_info info;
 	char err[BASE_ERR_LEN] = "";
-	if (r->s->h.activity_check(r->s->h.ud, r->body, r->len, &info, err) != 0)
-		return api_problem(r, 400, "body", "%s", err);
+	if (r->job) {
+		/* resumed: the check has ended in its thread */
+		const struct check *c = api__job_arg(r->job);
+		if (c->rc != 0)
+			return api_problem(r, 400, "body", "%s", c->err);
+		info = c->info;
+	} else {
+		if (api_query_only(r, allowed, &rv) != 0)
+			return rv;
+		if (check_name(r, name, &rv) != 0 || check_body(r, &rv) != 0)
+			return rv;
+		if (r->s->draining)
+			return api_problem(r, 503, NULL, "htatd is shutting down");
+		if (!r->s->h.activity_check)
+			return api_problem(r, 404, NULL, "this server keeps no activities");
+		if (r->len > API_CHECK_INLINE) {
+			struct check *c = base_xcalloc(1, sizeof *c);
+			c->r = r;
+			if (api__job_start(r, check_work, c, free, api_activities_post) == 0)
+				return 0; /* answered when resumed */
+			free(c);
+		}
+		if (r->s->h.activity_check(r->s->h.ud, r->body, r->len, &info, err) != 0)
+			return api_problem(r, 400, "body", "%s", err);
+	}
 	struct q_activity a = {.len = r->len, .duration_s = info.duration_s, .created_at = base_now_ms()};
 	snprintf(a.name, sizeof a.name, "%s", name);
 	snprintf(a.version, sizeof a.version, "%016llx", sim_hash64(r->body, r->len, SIM_HASH64_INIT));

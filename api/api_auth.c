@@ -11,11 +11,14 @@
  */
 #include <ctype.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <gnutls/crypto.h>
 #include <gnutls/gnutls.h>
@@ -102,7 +105,7 @@ static int name_ok(const char *s)
 	return 1;
 }
 
-/* "max_queued=N", "rate=R", "burst=B" of one line into q. */
+/* "max_queued=N", "rate=R", "burst=B", "max_priority=P" of one line into q. */
 static int parse_option(const char *opt, struct api_quota *q, char *what, size_t whatlen)
 {
 	const char *eq = strchr(opt, '=');
@@ -119,11 +122,15 @@ static int parse_option(const char *opt, struct api_quota *q, char *what, size_t
 		q->rate = v;
 	else if (strncmp(opt, "burst=", 6) == 0 && v >= 1 && v <= 1e6)
 		q->burst = v;
+	else if (strncmp(opt, "max_priority=", 13) == 0 && v == floor(v) && v <= API_MAX_PRIORITY)
+		q->max_priority = (int)v;
 	else
 		goto bad;
 	return 0;
 bad:
-	snprintf(what, whatlen, "'%.40s' is not max_queued=N, rate=R or burst=B (N, R, B >= 0, burst >= 1)", opt);
+	snprintf(what, whatlen,
+	         "'%.40s' is not max_queued=N, rate=R, burst=B or max_priority=P (N, R, B >= 0, burst >= 1, P 0 to %d)",
+	         opt, API_MAX_PRIORITY);
 	return -EINVAL;
 }
 
@@ -133,7 +140,8 @@ static int parse_line(char *line, const struct api_quota *defaults, struct api_t
 	char *save = NULL, *f[3];
 	for (int i = 0; i < 3; i++)
 		if (!(f[i] = strtok_r(i ? NULL : line, " \t", &save))) {
-			snprintf(why, whylen, "expected 'name role sha256-hex [max_queued=N] [rate=R] [burst=B]'");
+			snprintf(why, whylen,
+			         "expected 'name role sha256-hex [max_queued=N] [rate=R] [burst=B] [max_priority=P]'");
 			return -EINVAL;
 		}
 	memset(t, 0, sizeof *t);
@@ -153,6 +161,8 @@ static int parse_line(char *line, const struct api_quota *defaults, struct api_t
 		return -EINVAL;
 	}
 	t->quota = *defaults;
+	if (t->role == API_ROLE_ADMIN)
+		t->quota.max_priority = API_MAX_PRIORITY; /* the config's ceiling is for the others */
 	for (char *o; (o = strtok_r(NULL, " \t", &save));) {
 		char what[128];
 		if (parse_option(o, &t->quota, what, sizeof what) != 0) {
@@ -188,19 +198,84 @@ static int unique(const struct api_auth *a, const struct api_token *t, char *why
 	return 0;
 }
 
-static int load_file(struct api_auth *a, const char *path, const struct api_quota *defaults, char *err)
+/* The largest tokens file read (about 40,000 tokens). */
+#define AUTH_FILE_MAX (4u << 20)
+
+/* The whole tokens file into *text (*len bytes), or -errno with err.  A
+ * file that changes while it is read, or whose last line has no newline,
+ * is refused: it is being written (rewritten in place while SIGHUP read
+ * it, a partial file gave 6,071 good tokens 401), and the tokens in use
+ * stay until a whole one is there. */
+static int slurp(const char *path, char **text, size_t *len, char *err)
 {
-	FILE *f = fopen(path, "r");
-	if (!f) {
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	struct stat a, b;
+	if (fd < 0 || fstat(fd, &a) != 0) {
 		int e = errno;
 		snprintf(err, BASE_ERR_LEN, "tokens_file %s: %s", path, strerror(e));
+		if (fd >= 0)
+			close(fd);
 		return -e;
+	}
+	if (!S_ISREG(a.st_mode) || (size_t)a.st_size > AUTH_FILE_MAX) {
+		snprintf(err, BASE_ERR_LEN, "tokens_file %s: not a regular file of at most %u MiB", path,
+		         AUTH_FILE_MAX >> 20);
+		close(fd);
+		return -EINVAL;
+	}
+	char *buf = base_xmalloc((size_t)a.st_size + 1);
+	size_t n = 0;
+	ssize_t got = 1;
+	while (n <= (size_t)a.st_size && (got = read(fd, buf + n, (size_t)a.st_size + 1 - n)) > 0)
+		n += (size_t)got;
+	int e = got < 0 ? errno : 0;
+	int same = fstat(fd, &b) == 0 && a.st_ino == b.st_ino && a.st_size == b.st_size &&
+	           a.st_mtim.tv_sec == b.st_mtim.tv_sec && a.st_mtim.tv_nsec == b.st_mtim.tv_nsec &&
+	           n == (size_t)a.st_size;
+	close(fd);
+	if (e || !same || (n > 0 && buf[n - 1] != '\n')) {
+		if (e)
+			snprintf(err, BASE_ERR_LEN, "tokens_file %s: %s", path, strerror(e));
+		else
+			snprintf(err, BASE_ERR_LEN,
+			         "tokens_file %s: %s: it is being written? (read it again once it is "
+			         "whole and ends with a newline)",
+			         path, same ? "its last line has no newline" : "it changed while it was read");
+		explicit_bzero(buf, n);
+		free(buf);
+		return e ? -e : -EAGAIN;
+	}
+	buf[n] = '\0';
+	*text = buf;
+	*len = n;
+	return 0;
+}
+
+static int load_file(struct api_auth *a, const char *path, const struct api_quota *defaults, char *err)
+{
+	char *text = NULL;
+	size_t tlen = 0;
+	int src = slurp(path, &text, &tlen, err);
+	if (src != 0)
+		return src;
+	FILE *f = tlen ? fmemopen(text, tlen, "r") : NULL;
+	if (!f) {
+		free(text);
+		snprintf(err, BASE_ERR_LEN, "tokens_file %s: no tokens in it (every request would be refused)", path);
+		return -EINVAL;
 	}
 	char line[1024], why[200];
 	int n = 0, rc = 0;
 	double now = base_mono_s();
 	while (rc == 0 && fgets(line, sizeof line, f)) {
 		n++;
+		if (!strchr(line, '\n') && !feof(f)) {
+			/* not split into two lines, the second's error naming the wrong line */
+			snprintf(err, BASE_ERR_LEN, "tokens_file %s:%d: longer than %zu characters", path, n,
+			         sizeof line - 2);
+			rc = -EINVAL;
+			break;
+		}
 		char *hash = strchr(line, '#');
 		if (hash)
 			*hash = '\0';
@@ -216,6 +291,8 @@ static int load_file(struct api_auth *a, const char *path, const struct api_quot
 		}
 	}
 	fclose(f);
+	explicit_bzero(text, tlen);
+	free(text);
 	if (rc == 0 && a->n == 0) {
 		snprintf(err, BASE_ERR_LEN, "tokens_file %s: no tokens in it (every request would be refused)", path);
 		rc = -EINVAL;
@@ -235,6 +312,7 @@ struct api_auth *api_auth_load(const char *tokens_file, const char *single, cons
 	}
 	if (single) {
 		struct api_token t = {.role = API_ROLE_ADMIN, .quota = *defaults};
+		t.quota.max_priority = API_MAX_PRIORITY;
 		char why[200];
 		snprintf(t.name, sizeof t.name, "default");
 		if (sha256(single, strlen(single), t.digest) != 0) {
@@ -277,6 +355,20 @@ void api__auth_carry(struct api_auth *to, const struct api_auth *from)
 			}
 }
 
+/* 1 when the token named name in from is in to too, the same token (its
+ * digest) with a role, else 0: it was revoked or replaced. */
+int api__auth_kept(const struct api_auth *from, const struct api_auth *to, const char *name)
+{
+	const struct api_token *a = NULL, *b = NULL;
+	for (int i = 0; from && i < from->n; i++)
+		if (strcmp(from->t[i].name, name) == 0)
+			a = &from->t[i];
+	for (int i = 0; to && i < to->n; i++)
+		if (strcmp(to->t[i].name, name) == 0)
+			b = &to->t[i];
+	return a && b && b->role >= API_ROLE_READ && memcmp(a->digest, b->digest, DIGEST_LEN) == 0;
+}
+
 /* The entry whose digest is SHA-256(token), or NULL.  Every digest is
  * compared in full, whatever matched: no early exit on a byte or an
  * entry. */
@@ -311,6 +403,41 @@ int api__auth_take(struct api_token *t)
 		return 0;
 	}
 	double wait = (1 - t->level) / t->quota.rate;
+	return wait < 1 ? 1 : (int)ceil(wait);
+}
+
+struct api_authfail *api__authfail_of(struct api_authfail *tab, const char *addr, double now, int create)
+{
+	struct api_authfail *f = NULL, *idle = &tab[0];
+	for (int i = 0; i < API_AUTHFAIL_SLOTS && !f; i++) {
+		if (tab[i].addr[0] && strcmp(tab[i].addr, addr) == 0)
+			f = &tab[i];
+		else if (!tab[i].addr[0] && idle->addr[0])
+			idle = &tab[i]; /* a free slot first */
+		else if (tab[i].addr[0] && idle->addr[0] && tab[i].at < idle->at)
+			idle = &tab[i]; /* else the one refilled least recently */
+	}
+	if (!f && !create)
+		return NULL;
+	if (!f) {
+		f = idle;
+		memset(f, 0, sizeof *f);
+		snprintf(f->addr, sizeof f->addr, "%s", addr);
+		f->level = API_AUTHFAIL_BURST;
+		f->at = now;
+		f->logged_at = now - 10; /* its first refusal is logged */
+		return f;
+	}
+	f->level = fmin(API_AUTHFAIL_BURST, f->level + (now - f->at) * API_AUTHFAIL_RATE);
+	f->at = now;
+	return f;
+}
+
+int api__authfail_wait(const struct api_authfail *f)
+{
+	if (f->level >= 1)
+		return 0;
+	double wait = (1 - f->level) / API_AUTHFAIL_RATE;
 	return wait < 1 ? 1 : (int)ceil(wait);
 }
 

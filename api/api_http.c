@@ -1,9 +1,12 @@
 /*
  * api_http.c -- the HTTP server of htatd's API: libmicrohttpd in htatd's
  * own thread (epoll, no internal threads; HTTPS only when a certificate is
- * given), connections and their request deadline, the bearer token and its
- * role (401, 403, 429 from api_auth.c's answers), request bodies and the
- * dispatch through the route table.  A token is never logged.
+ * given), connections and their request deadline (and, with many open,
+ * the idle ones that never authenticated cut), the bearer token and its
+ * role (401, 403, 429 from api_auth.c's answers; failed authentications
+ * logged and slowed per client address), request bodies (ambiguous framing
+ * refused) and the dispatch through the route table.  A token is never
+ * logged.
  *
  * Handlers live in api_sims.c and api_misc.c, the shape of every reply in
  * api_reply.c; nothing here knows what a simulation is.  This file must not block: a request is answered from
@@ -11,6 +14,7 @@
  */
 #include <arpa/inet.h>
 #include <errno.h>
+#include <inttypes.h>
 #ifdef __GLIBC__
 #include <malloc.h>
 #endif
@@ -20,14 +24,32 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/socket.h>
+
+#include <gnutls/gnutls.h>
 
 #include "api_int.h"
 #include "base.h"
 
+/* The client's numeric address into buf ("?" when unknown). */
+static void client_addr(struct MHD_Connection *c, char *buf, size_t len)
+{
+	const union MHD_ConnectionInfo *i = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CLIENT_ADDRESS);
+	const struct sockaddr *sa = i ? i->client_addr : NULL;
+	snprintf(buf, len, "?");
+	if (sa && sa->sa_family == AF_INET)
+		inet_ntop(AF_INET, &((const struct sockaddr_in *)(const void *)sa)->sin_addr, buf, (socklen_t)len);
+	else if (sa && sa->sa_family == AF_INET6)
+		inet_ntop(AF_INET6, &((const struct sockaddr_in6 *)(const void *)sa)->sin6_addr, buf, (socklen_t)len);
+}
+
 /* Who r is: 0 with r->role, r->who and r->quota; or a reply (401 without
- * a known token, 429 past its rate) with *rv.  Without tokens every
- * request is an anonymous admin. */
+ * a known token, 429 past its rate or past its address's failed
+ * authentications) with *rv.  Without tokens every request is an
+ * anonymous admin.  Every failed authentication is logged with the
+ * client's address; an address that keeps failing is answered 429 without
+ * its token being looked at (API_AUTHFAIL_*), and logged once in 10 s. */
 static int authenticate(struct api_req *r, int *rv)
 {
 	struct api_server *s = r->s;
@@ -35,11 +57,34 @@ static int authenticate(struct api_req *r, int *rv)
 		r->role = API_ROLE_ADMIN;
 		return 0;
 	}
+	char addr[48];
+	client_addr(r->c, addr, sizeof addr);
+	double now = base_mono_s();
+	struct api_authfail *f = api__authfail_of(s->fails, addr, now, 0);
+	int fwait = f ? api__authfail_wait(f) : 0;
+	if (fwait > 0) {
+		f->refused++;
+		if (now - f->logged_at >= 10) {
+			base_log_warn("http: %s: %" PRIu64 " failed authentications: %" PRIu64
+			              " requests refused with 429 since the last such line",
+			              addr, f->n, f->refused);
+			f->logged_at = now;
+			f->refused = 0;
+		}
+		r->retry_after = fwait;
+		*rv = api_problem(r, 429, NULL, "too many failed authentications from %s: retry in %d s", addr, fwait);
+		return -1;
+	}
 	const char *h = api_header(r, "Authorization");
 	struct api_token *t = NULL;
 	if (h && strncasecmp(h, "Bearer ", 7) == 0 && h[7])
 		t = api__auth_find(s->cfg.auth, h + 7, strlen(h + 7));
 	if (!t) {
+		f = api__authfail_of(s->fails, addr, now, 1);
+		f->level -= 1;
+		f->n++;
+		base_log_warn("http: %s: %s %.200s: %s (401; %" PRIu64 " failed from this address)", addr, r->method,
+		              r->url, h ? "a wrong bearer token" : "no bearer token", f->n);
 		*rv = api_problem(r, 401, NULL, "a valid bearer token is required (Authorization: Bearer ...)");
 		return -1;
 	}
@@ -74,6 +119,8 @@ int api_may_touch(const struct api_req *r, json_t *run)
 	return r->role >= API_ROLE_SUBMIT && by && strcmp(by, r->who) == 0;
 }
 
+static void conn_authed(struct MHD_Connection *c);
+
 static int dispatch(struct api_req *r)
 {
 	const char *method = strcmp(r->method, "HEAD") == 0 ? "GET" : r->method;
@@ -85,6 +132,8 @@ static int dispatch(struct api_req *r)
 			(strncmp(r->url, "/api/", 5) != 0 && strcmp(r->url, "/api") != 0 && strcmp(r->url, "/metrics") != 0);
 	if (!open_path && authenticate(r, &rv) != 0)
 		return rv;
+	if (!open_path || api_auth_count(r->s->cfg.auth) == 0)
+		conn_authed(r->c); /* kept when many connections are open */
 	char allow[64] = "";
 	int64_t id = 0;
 	char name[48] = "";
@@ -114,6 +163,16 @@ static int dispatch(struct api_req *r)
  * byte a second was never cut (hostile.sh); htatd cuts it here. */
 #define API_REQUEST_DEADLINE_MS 30000
 
+/* Connections at once, and from one address (libmicrohttpd refuses more):
+ * two addresses of 256 idle connections each locked everyone out for 30 s
+ * (issue 24).  Past API_CONNS_PRESSURE open connections, one that has
+ * never carried an authenticated request is cut once idle for
+ * API_UNAUTH_IDLE_MS, so that many addresses cannot do it either. */
+#define API_MAX_CONNS 512u
+#define API_MAX_CONNS_PER_ADDR 64u
+#define API_CONNS_PRESSURE 384
+#define API_UNAUTH_IDLE_MS 2000
+
 /* How much of a chunked body over API_MAX_BODY is read (and dropped)
  * before the connection is closed instead of answered 413. */
 #define API_MAX_DROPPED (4u * 1024 * 1024)
@@ -125,12 +184,21 @@ struct api_conn {
 	int64_t since_ms; /* start, or end of the previous request */
 	int busy;         /* its request is in: being answered */
 	int cut;          /* shut down for the deadline */
+	int authed;       /* a request of it was authenticated (any request without tokens) */
 };
 
 static struct api_conn *conn_of(struct MHD_Connection *c)
 {
 	const union MHD_ConnectionInfo *i = MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
 	return i ? i->socket_context : NULL;
+}
+
+/* c carried an authenticated request (struct api_conn's authed). */
+static void conn_authed(struct MHD_Connection *c)
+{
+	struct api_conn *k = conn_of(c);
+	if (k)
+		k->authed = 1;
 }
 
 static void on_connection(void *cls, struct MHD_Connection *c, void **socket_context,
@@ -147,6 +215,7 @@ static void on_connection(void *cls, struct MHD_Connection *c, void **socket_con
 		if (s->conns)
 			s->conns->prev = k;
 		s->conns = k;
+		s->nconns++;
 		*socket_context = k;
 	} else if (toe == MHD_CONNECTION_NOTIFY_CLOSED && k) {
 		if (k->prev)
@@ -155,23 +224,75 @@ static void on_connection(void *cls, struct MHD_Connection *c, void **socket_con
 			s->conns = k->next;
 		if (k->next)
 			k->next->prev = k->prev;
+		s->nconns--;
 		free(k);
 		*socket_context = NULL;
 	}
 }
 
 /* Cut the connections whose request is not in by the deadline (no reply
- * can be queued before libmicrohttpd has the request's headers). */
+ * can be queued before libmicrohttpd has the request's headers), and with
+ * many open the idle ones that never authenticated (one log line). */
 static void cut_slow(struct api_server *s)
 {
 	int64_t now = base_now_ms();
-	for (struct api_conn *k = s->conns; k; k = k->next)
-		if (!k->busy && !k->cut && k->fd >= 0 && now - k->since_ms > API_REQUEST_DEADLINE_MS) {
+	int pressure = s->nconns > API_CONNS_PRESSURE, idle_cut = 0;
+	for (struct api_conn *k = s->conns; k; k = k->next) {
+		if (k->busy || k->cut || k->fd < 0)
+			continue;
+		if (now - k->since_ms > API_REQUEST_DEADLINE_MS) {
 			k->cut = 1;
 			base_log_warn("http: a request not complete after %d s: connection closed",
-				     API_REQUEST_DEADLINE_MS / 1000);
+			              API_REQUEST_DEADLINE_MS / 1000);
+			shutdown(k->fd, SHUT_RDWR);
+		} else if (pressure && !k->authed && now - k->since_ms > API_UNAUTH_IDLE_MS) {
+			k->cut = 1;
+			idle_cut++;
 			shutdown(k->fd, SHUT_RDWR);
 		}
+	}
+	if (idle_cut)
+		base_log_warn("http: %d connections open: %d idle for %d s without an authenticated request closed",
+		              s->nconns, idle_cut, API_UNAUTH_IDLE_MS / 1000);
+}
+
+struct framing {
+	int content_length;    /* Content-Length headers */
+	int transfer_encoding; /* Transfer-Encoding headers */
+};
+
+static enum MHD_Result count_framing(void *cls, enum MHD_ValueKind kind, const char *key, const char *value)
+{
+	(void)kind;
+	(void)value;
+	struct framing *f = cls;
+	if (strcasecmp(key, MHD_HTTP_HEADER_CONTENT_LENGTH) == 0)
+		f->content_length++;
+	else if (strcasecmp(key, MHD_HTTP_HEADER_TRANSFER_ENCODING) == 0)
+		f->transfer_encoding++;
+	return MHD_YES;
+}
+
+/* Where the body ends must be said once (RFC 9112 6.3): two
+ * Content-Length headers, or one with Transfer-Encoding, are what request
+ * smuggling behind a proxy is made of.  A detail for 400, or NULL. */
+static const char *ambiguous_framing(struct MHD_Connection *c)
+{
+	struct framing f = {0, 0};
+	MHD_get_connection_values(c, MHD_HEADER_KIND, count_framing, &f);
+	if (f.content_length > 1)
+		return "Content-Length given more than once";
+	if (f.content_length && f.transfer_encoding)
+		return "Content-Length with Transfer-Encoding";
+	if (f.transfer_encoding > 1)
+		return "Transfer-Encoding given more than once";
+	return NULL;
+}
+
+/* The header an ambiguous_framing detail names. */
+static const char *framing_field(const char *detail)
+{
+	return strncmp(detail, "Transfer-Encoding", 17) == 0 ? "Transfer-Encoding" : "Content-Length";
 }
 
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url, const char *method,
@@ -187,6 +308,19 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		r->method = method;
 		r->url = url;
 		*con_cls = r;
+		const char *amb = ambiguous_framing(c);
+		if (amb) {
+			/* the body is not read: the connection closes after the 400 */
+			struct api_conn *k = conn_of(c);
+			if (k)
+				k->busy = 1;
+			r->close = 1;
+			base_log_warn("http: %s %.200s: %s: refused (400), connection closed", method, url, amb);
+			return api_problem(r, 400, framing_field(amb), "%s: where the body ends must be said once",
+			                   amb) == 0
+			           ? MHD_YES
+			           : MHD_NO;
+		}
 		const char *cl = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length");
 		if (cl && strtoull(cl, NULL, 10) > API_MAX_BODY) {
 			/* refuse before reading a byte of it */
@@ -239,6 +373,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
 		k->busy = 1; /* the whole request is in */
 	if (r->replied)
 		return MHD_YES;
+	if (r->job) /* back from its work in a thread: its handler goes on */
+		return api__job_resume(r) == 0 ? MHD_YES : MHD_NO;
 	return dispatch(r) == 0 ? MHD_YES : MHD_NO;
 }
 
@@ -258,6 +394,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
 	 * give the pages back, so that htatd's RSS returns to where it was
 	 * (hostile.sh: +20 MB after the huge-array cases without this) */
 	int big = r->cap > 65536 || r->too_big;
+	api__job_free(r->job);
 	free(r->body);
 	free(r);
 	*con_cls = NULL;
@@ -319,6 +456,27 @@ static char *dup_or_null(const char *s)
 	return s ? base_xstrdup(s) : NULL;
 }
 
+int api_tls_check(const char *cert, const char *key, char *err)
+{
+	gnutls_certificate_credentials_t cred;
+	if (gnutls_certificate_allocate_credentials(&cred) != GNUTLS_E_SUCCESS) {
+		snprintf(err, BASE_ERR_LEN, "TLS: out of memory");
+		return -1;
+	}
+	gnutls_datum_t c = {(unsigned char *)cert, (unsigned)strlen(cert)};
+	gnutls_datum_t k = {(unsigned char *)key, (unsigned)strlen(key)};
+	int rc = gnutls_certificate_set_x509_key_mem2(cred, &c, &k, GNUTLS_X509_FMT_PEM, NULL, 0);
+	gnutls_certificate_free_credentials(cred);
+	if (rc >= 0)
+		return 0;
+	if (rc == GNUTLS_E_CERTIFICATE_KEY_MISMATCH)
+		snprintf(err, BASE_ERR_LEN, "tls_key_file: the private key does not match tls_cert_file's certificate");
+	else
+		snprintf(err, BASE_ERR_LEN, "tls_cert_file and tls_key_file: not a certificate and its key (%s)",
+		         gnutls_strerror(rc));
+	return -1;
+}
+
 /* Bind and start the server in htatd's thread. */
 struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const struct api_hooks *hooks, char *err)
 {
@@ -355,20 +513,20 @@ struct api_server *api_start(const struct api_config *cfg, struct q_db *q, const
 	if (cfg->tls_cert && cfg->tls_key)
 		flags |= MHD_USE_TLS;
 	struct MHD_OptionItem tls[] = {
-		{MHD_OPTION_HTTPS_MEM_CERT, 0, (void *)s->cfg.tls_cert},
-		{MHD_OPTION_HTTPS_MEM_KEY, 0, (void *)s->cfg.tls_key},
-		{MHD_OPTION_END, 0, NULL},
+	    {MHD_OPTION_HTTPS_MEM_CERT, 0, (void *)s->cfg.tls_cert},
+	    {MHD_OPTION_HTTPS_MEM_KEY, 0, (void *)s->cfg.tls_key},
+	    {MHD_OPTION_HTTPS_PRIORITIES, 0, (void *)API_TLS_PRIORITIES},
+	    {MHD_OPTION_END, 0, NULL},
 	};
 	if (!(flags & MHD_USE_TLS))
 		tls[0].option = MHD_OPTION_END;
 	s->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, s, MHD_OPTION_EXTERNAL_LOGGER,
-				mhd_log, s, MHD_OPTION_SOCK_ADDR, &ss,
-				MHD_OPTION_NOTIFY_COMPLETED, on_completed, s, MHD_OPTION_UNESCAPE_CALLBACK, unescape, s,
-				MHD_OPTION_NOTIFY_CONNECTION, on_connection, s,
-				MHD_OPTION_CONNECTION_LIMIT, 512u,
-				MHD_OPTION_PER_IP_CONNECTION_LIMIT, 256u, MHD_OPTION_CONNECTION_TIMEOUT, 30u,
-				MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)64 * 1024, MHD_OPTION_LISTEN_BACKLOG_SIZE, 256u,
-				MHD_OPTION_ARRAY, tls, MHD_OPTION_END);
+	                        mhd_log, s, MHD_OPTION_SOCK_ADDR, &ss, MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
+	                        MHD_OPTION_UNESCAPE_CALLBACK, unescape, s, MHD_OPTION_NOTIFY_CONNECTION, on_connection,
+	                        s, MHD_OPTION_CONNECTION_LIMIT, API_MAX_CONNS, MHD_OPTION_PER_IP_CONNECTION_LIMIT,
+	                        API_MAX_CONNS_PER_ADDR, MHD_OPTION_CONNECTION_TIMEOUT, 30u,
+	                        MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)64 * 1024, MHD_OPTION_LISTEN_BACKLOG_SIZE,
+	                        256u, MHD_OPTION_ARRAY, tls, MHD_OPTION_END);
 	if (!s->d) {
 		snprintf(err, BASE_ERR_LEN, "cannot listen on %s:%d: %s", cfg->addr, cfg->port,
 			 errno ? strerror(errno) : "libmicrohttpd failed to start");
@@ -386,6 +544,7 @@ void api_stop(struct api_server *s)
 	if (!s)
 		return;
 	if (s->d) {
+		api__jobs_stop(s);
 		api__sse_free_all(s);
 		MHD_stop_daemon(s->d);
 	}
@@ -409,6 +568,7 @@ void api_stop(struct api_server *s)
 void api_set_auth(struct api_server *s, struct api_auth *a)
 {
 	api__auth_carry(a, s->cfg.auth);
+	api__sse_revoke(s, s->cfg.auth, a); /* a revoked token hears no more */
 	api_auth_free(s->cfg.auth);
 	s->cfg.auth = a;
 }
@@ -429,7 +589,10 @@ int api_fd(const struct api_server *s)
 int api_timeout_ms(const struct api_server *s)
 {
 	MHD_UNSIGNED_LONG_LONG t;
-	int keep = s->nsse ? 15000 : -1;
+	/* with event streams or many connections: a wake each half second, to
+	 * see clients that went and cut idle ones; with an upload's check in a
+	 * thread: every 5 ms, to answer it */
+	int keep = s->jobs ? 5 : s->nsse || s->nconns > API_CONNS_PRESSURE ? 500 : -1;
 	if (MHD_get_timeout(s->d, &t) == MHD_YES) {
 		int ms = t > 60000 ? 60000 : (int)t;
 		return keep >= 0 && keep < ms ? keep : ms;
@@ -456,6 +619,10 @@ static void run_mhd(struct api_server *s)
 void api_run(struct api_server *s)
 {
 	cut_slow(s);
+	if (s->jobs)
+		api__jobs_poll(s);
+	if (s->nsse)
+		api__sse_reap(s);
 	if (s->nsse && base_now_ms() - s->last_keepalive_ms >= 15000) {
 		s->last_keepalive_ms = base_now_ms();
 		api__sse_wake(s);

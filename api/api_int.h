@@ -9,6 +9,7 @@
 #define HTAT_API_INT_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include <jansson.h>
 
 #include "api.h"
@@ -17,6 +18,7 @@
 #define API_MAX_BODY (1u << 20)  /* bytes: larger bodies get 413 */
 #define API_MAX_BATCH 10000      /* runs per batch or sweep */
 #define API_MAX_SSE 64           /* event-stream watchers at once */
+#define API_SSE_PER_TOKEN 8      /* of them, one token's (with tokens) */
 #define API_MAX_SERIES_SHEETS 100 /* XLSX: sheets of series per export */
 #define API_MAX_TIMELINE_RUNS 1000 /* XLSX: mission runs in the Timeline sheet */
 
@@ -27,8 +29,26 @@
 struct MHD_Connection;
 struct MHD_Daemon;
 struct api_sse;
+struct api_job;
 
 #define API_NBUCKETS 12
+
+/* Failed authentications per client address: a bucket of
+ * API_AUTHFAIL_BURST refilled API_AUTHFAIL_RATE a second; an address with
+ * an empty one gets 429 without its token being looked at. */
+#define API_AUTHFAIL_SLOTS 256
+#define API_AUTHFAIL_BURST 20.0
+#define API_AUTHFAIL_RATE 0.5
+
+/* One address's failed authentications (api_auth.c keeps the bucket). */
+struct api_authfail {
+	char addr[48];    /* numeric, "" = a free slot */
+	double level;     /* failures left in the bucket */
+	double at;        /* monotonic s of the last refill */
+	double logged_at; /* monotonic s of the last "refused" log line */
+	uint64_t n;       /* failures since the slot was taken */
+	uint64_t refused; /* 429s since the last "refused" log line */
+};
 
 struct api_server {
 	struct MHD_Daemon *d;      /* libmicrohttpd, epoll, no threads of its own */
@@ -44,6 +64,9 @@ struct api_server {
 	int wake_pending;          /* a change came in during MHD_run */
 	uint64_t http_count[600];  /* replies by status code */
 	struct api_conn *conns;    /* open connections, for the request deadline (api_http.c) */
+	int nconns;                /* how many */
+	struct api_authfail fails[API_AUTHFAIL_SLOTS]; /* failed authentications by address */
+	struct api_job *jobs;                          /* work running in threads of its own (api__job_start) */
 	struct {
 		uint64_t bucket[API_NBUCKETS + 1]; /* cumulative counts per le bound, then +Inf */
 		double sum;                       /* seconds */
@@ -69,6 +92,9 @@ struct api_req {
 	char who[Q_NAME_LEN]; /* the token's name, "" without tokens */
 	struct api_quota quota; /* the token's quotas (max_queued 0 = none) */
 	int retry_after;    /* > 0: a problem reply gets Retry-After: this many s */
+	int close;          /* the reply closes the connection (Connection: close) */
+	struct api_job *job;         /* its work off the loop (api__job_start); freed with r */
+	char idem[Q_NAME_LEN + 208]; /* the Idempotency-Key as stored: "who:key", scoped to the token */
 };
 
 /* Upper bounds (s) of the run-duration histogram's buckets. */
@@ -133,6 +159,37 @@ int api_q_error(struct api_req *r, int code, const char *err);
  * submitter whose token submitted it. */
 int api_may_touch(const struct api_req *r, json_t *run);
 
+/* api_reply.c: work whose time grows with what a user sent (an upload's
+ * check, a workbook of many runs) in a thread of its own, r's connection
+ * suspended meanwhile: work(arg) runs there (it must not touch the
+ * database, the connection or the log), then the loop resumes r and calls
+ * resume(r), which finds arg with api__job_arg(r->job) and replies.
+ * free_arg(arg) when r is freed.  0, or -1 when no thread could be made
+ * (nothing started: the caller does the work itself). */
+int api__job_start(struct api_req *r, void (*work)(void *), void *arg, void (*free_arg)(void *),
+                   int (*resume)(struct api_req *));
+/* The same with step(arg) first, on the loop, one call a turn (bounded
+ * work, such as reading a few rows): 1 while more is left, 0 to start the
+ * thread, -1 to resume at once (arg says why). */
+int api__job_start_stepped(struct api_req *r, int (*step)(void *), void (*work)(void *), void *arg,
+                           void (*free_arg)(void *), int (*resume)(struct api_req *));
+void *api__job_arg(const struct api_job *j);
+/* The resume handler of j (api_http.c calls it when r comes back). */
+int api__job_resume(struct api_req *r);
+/* The jobs that ended: each joined and its connection resumed. */
+void api__jobs_poll(struct api_server *s);
+/* Wait for every job still running (htatd stops). */
+void api__jobs_stop(struct api_server *s);
+/* Free r's job (ended) with r; NULL is a no-op. */
+void api__job_free(struct api_job *j);
+
+/* api_misc.c: end the event streams of tokens that from has and to has
+ * not (revoked or replaced), at once. */
+void api__sse_revoke(struct api_server *s, const struct api_auth *from, const struct api_auth *to);
+/* api_misc.c: end the parked event streams whose client has gone (its
+ * socket hung up), so that its slot is free at once. */
+void api__sse_reap(struct api_server *s);
+
 /* ------------------------------------------------------------------------ */
 /* api_auth.c -- the lookup and the buckets (api.h has the table)            */
 /* ------------------------------------------------------------------------ */
@@ -144,6 +201,14 @@ struct api_token *api__auth_find(struct api_auth *a, const char *token, size_t l
 int api__auth_take(struct api_token *t);
 /* Copy the bucket levels of names in both tables from -> to. */
 void api__auth_carry(struct api_auth *to, const struct api_auth *from);
+/* 1 when from's token name is in to, the same token with a role; else 0. */
+int api__auth_kept(const struct api_auth *from, const struct api_auth *to, const char *name);
+/* The failures of addr in tab (API_AUTHFAIL_SLOTS), its bucket refilled
+ * to now; NULL when addr has none and !create, else a new address takes a
+ * free slot or the one refilled least recently. */
+struct api_authfail *api__authfail_of(struct api_authfail *tab, const char *addr, double now, int create);
+/* 0 when f may fail once more, else the seconds until it may (>= 1). */
+int api__authfail_wait(const struct api_authfail *f);
 const char *api__token_name(const struct api_token *t);
 enum api_role api__token_role(const struct api_token *t);
 const struct api_quota *api__token_quota(const struct api_token *t);

@@ -223,7 +223,7 @@ else
 	if [ "$(wc -l <"$tmp/fields")" -lt 8 ] || [ "$(wc -l <"$tmp/segkeys")" -lt 2 ]; then
 		notok "htatd served its options and OpenAPI document ($(wc -l <"$tmp/fields") fields, $(wc -l <"$tmp/segkeys") segment keys)"
 	else
-		bad=$(grep -onE '\b(hbe|cmc|mission)\.[a-z_]+(\[[a-z0-9]*\])?(\.[a-z_]+)*' $USER_DOCS | while IFS=: read -r f l w; do
+		bad=$(grep -onE '\b(hbe|cmc|mission)\.[a-z_][a-z0-9_]*(\[[a-z0-9]*\])?(\.[a-z_][a-z0-9_]*)*' $USER_DOCS | while IFS=: read -r f l w; do
 			case $w in *.c | *.h | *.json | *.js | *.sh | *.mjs | *.cpp | *.md) continue ;; esac
 			case $w in
 			mission.segments*.*)

@@ -76,8 +76,8 @@ report "daemon/base, daemon/queue, daemon/exec and api/ include no header of dae
 only_allowed "daemon/base includes no project header but base.h" "base.h" daemon/base
 only_allowed "daemon/queue includes only base.h, core's metric.h (the result contract) and its own headers" \
 	"base.h metric.h $(headers daemon/queue | tr '\n' ' ')" daemon/queue
-only_allowed "daemon/exec includes only base.h, q.h and its own headers" \
-	"base.h q.h $(headers daemon/exec | tr '\n' ' ')" daemon/exec
+only_allowed "daemon/exec includes only base.h, q.h, core's metric.h (a done run's key metrics) and its own headers" \
+	"base.h q.h metric.h $(headers daemon/exec | tr '\n' ' ')" daemon/exec
 only_allowed "api/ includes only base.h, q.h, its own api*.h and core's sim.h, metric.h and envelope.h" \
 	"base.h q.h sim.h metric.h envelope.h $(headers api | grep '^api' | tr '\n' ' ')" api
 

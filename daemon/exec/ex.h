@@ -1,6 +1,6 @@
 /*
  * ex.h -- executors: how htatd's loop runs one simulation somewhere and
- * learns how it ended (DESIGN.md §2), behind one interface with two
+ * learns how it ended (docs/design.md §2), behind one interface with two
  * implementations: "local" (fork+exec of `htat-sim run` on this machine,
  * ex_local.c) and "slurm" (a batch job on a Slurm cluster, ex_slurm.c).
  *

@@ -5,7 +5,7 @@
  * fork; the child resets signal dispositions and mask, starts a session of
  * its own, optionally arms PR_SET_PDEATHSIG, changes directory, sets up
  * fds 0-2 (and 3), closes every other descriptor, takes its limits and
- * its nice value and execs (DESIGN.md §2, style rule 11).  A failure on the way comes back
+ * its nice value and execs (docs/design.md §2, style rule 11).  A failure on the way comes back
  * through a close-on-exec pipe, so that ex_child_start fails
  * synchronously.  Between fork and exec the child calls only
  * async-signal-safe functions.  Nothing here waits for a process that

@@ -26,6 +26,7 @@
 #include "sim.h"
 
 #define PROGRESS_WRITE_S 0.25 /* at most one progress write per run this often */
+#define STORAGE_WAIT_S 5      /* after a run could not start on a full disk: no run starts for this long */
 
 static struct htd_live *find_live(struct htd_state *st, int64_t id)
 {
@@ -160,7 +161,7 @@ static void reload_tokens(struct htd_state *st)
 		base_log_error("SIGHUP: %s: the tokens in use are kept", err);
 		return;
 	}
-	struct api_quota qd = {st->cfg.max_queued, st->cfg.rate_limit, st->cfg.rate_burst};
+	struct api_quota qd = {st->cfg.max_queued, st->cfg.rate_limit, st->cfg.rate_burst, st->cfg.max_priority};
 	struct api_auth *a = api_auth_load(st->cfg.tokens_file, single, &qd, err);
 	if (single)
 		explicit_bzero(single, strlen(single));
@@ -256,6 +257,18 @@ static void start_run(struct htd_state *st, struct q_claimed *c)
 	}
 	rc = ex_start(st->ex, c->id, dir, c->setup, &r, e);
 	free(c->setup);
+	if ((rc == -ENOSPC || rc == -EDQUOT) && q_requeue(st->q, c->id, 1, err) == 0) {
+		/* the disk is full: no fault of the run's; it waits queued (its
+		 * attempt given back) and no run starts for a while (issue 24:
+		 * every queued run failed spawn_failed) */
+		if (base_mono_s() >= st->storage_wait_until)
+			base_log_warn("run %" PRId64 ": cannot start: %s: it waits queued; runs start again in %d s",
+			              c->id, e, STORAGE_WAIT_S);
+		st->storage_wait_until = base_mono_s() + STORAGE_WAIT_S;
+		base_remove_dir(dir);
+		api_changed(st->api);
+		return;
+	}
 	if (rc != 0) {
 		st->spawn_failures++;
 		base_log_error("run %" PRId64 ": cannot start: %s", c->id, e);
@@ -279,7 +292,7 @@ static void start_run(struct htd_state *st, struct q_claimed *c)
 static void schedule(struct htd_state *st)
 {
 	st->wake_scheduler = 0;
-	while (!st->draining && st->nlive < st->cfg.workers) {
+	while (!st->draining && st->nlive < st->cfg.workers && base_mono_s() >= st->storage_wait_until) {
 		struct q_claimed c;
 		char err[BASE_ERR_LEN] = "";
 		int rc = q_claim(st->q, base_now_ms(), &c, err);
@@ -360,7 +373,7 @@ static void end_run(struct htd_state *st, int idx, struct ex_outcome *o)
 	}
 	ex_outcome_clear(o);
 	if (!st->cfg.keep_run_dirs && rc == 0)
-		base_remove_dir(l->dir);
+		base_remove_dir_bg(l->dir); /* off the loop: a worker may have left 200 MB */
 	ex_run_free(l->run);
 	st->live[idx] = st->live[--st->nlive];
 	api_changed(st->api);

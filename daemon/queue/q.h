@@ -1,10 +1,10 @@
 /*
- * q.h -- the simulation queue on SQLite (DESIGN.md §2, §4).
+ * q.h -- the simulation queue on SQLite (docs/design.md §2, §4).
  *
  * One struct q_db is the one connection that writes the database; it lives
  * on htatd's event loop and is never used from a forked child.  Everything
  * the API lists or shows comes out of here as jansson objects, so the field
- * names of a run (DESIGN.md §5) are decided in one place (q_sql.c).
+ * names of a run (docs/design.md §5) are decided in one place (q_sql.c).
  *
  * Conventions: functions return 0 (or a documented positive value) on
  * success and a negative Q_E* code on failure, with a one-line message in

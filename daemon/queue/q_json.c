@@ -1,7 +1,7 @@
 /*
  * q_json.c -- the JSON shapes the queue hands to the API: a run, a batch,
  * an event, and the timestamps in them (RFC 3339 UTC with milliseconds).
- * The field names of DESIGN.md §5 are decided here and nowhere else.  It
+ * The field names of docs/design.md §5 are decided here and nowhere else.  It
  * works on rows already read (struct q__run_row) and must not touch SQLite
  * or any state; stored JSON is input and a bad one is an error, never an
  * assert.
