@@ -20,7 +20,7 @@ t() { # t NAME STATUS [DETAIL]
 		failed=1
 	fi
 }
-M="env -u BUILD -u SANITIZE make --no-print-directory -s" # the defaults, not tests/run.sh's BUILD
+M="env -u BUILD -u SANITIZE -u MAKEFLAGS -u MFLAGS -u MAKELEVEL make --no-print-directory -s" # the defaults, not tests/run.sh's BUILD
 
 out=$(PKG_CONFIG_LIBDIR=/nonexistent PKG_CONFIG_PATH= $M pkgs 2>&1)
 rc=$?

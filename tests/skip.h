@@ -15,7 +15,6 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
 static inline void tap_skipped(void **state)
 {
@@ -23,7 +22,10 @@ static inline void tap_skipped(void **state)
 }
 
 /* Make the test of tests[0..n) that runs fn a skip with the reason fmt.
- * The new name is allocated once and lives until exit. */
+ * The new name lives in static storage until exit (at most TAP_SKIPS skips
+ * per binary; LeakSanitizer would call a heap copy held only by main's
+ * array a leak). */
+#define TAP_SKIPS 8
 static inline void tap_skip(struct CMUnitTest *tests, size_t n, CMUnitTestFunction fn, const char *fmt, ...)
 	__attribute__((format(printf, 4, 5)));
 static inline void tap_skip(struct CMUnitTest *tests, size_t n, CMUnitTestFunction fn, const char *fmt, ...)
@@ -36,13 +38,14 @@ static inline void tap_skip(struct CMUnitTest *tests, size_t n, CMUnitTestFuncti
 		va_start(ap, fmt);
 		vsnprintf(reason, sizeof reason, fmt, ap);
 		va_end(ap);
-		size_t len = strlen(tests[i].name) + strlen(reason) + sizeof " # SKIP ";
-		char *name = malloc(len);
-		if (name == NULL) {
-			fprintf(stderr, "tap_skip: out of memory\n");
+		static char names[TAP_SKIPS][768];
+		static int used;
+		if (used == TAP_SKIPS) {
+			fprintf(stderr, "tap_skip: more than %d skips\n", TAP_SKIPS);
 			exit(1);
 		}
-		snprintf(name, len, "%s # SKIP %s", tests[i].name, reason);
+		char *name = names[used++];
+		snprintf(name, sizeof names[0], "%s # SKIP %s", tests[i].name, reason);
 		tests[i].name = name;
 		tests[i].test_func = tap_skipped;
 		tests[i].setup_func = NULL;

@@ -1129,7 +1129,10 @@ static void test_setsid_strays(void **state)
 	                                       "echo $! > stray.pid\n"
 	                                       "setsid sh -c 'setsid sleep 301 & echo $! > stray2.pid; wait' "
 	                                       "</dev/null >/dev/null 2>&1 &\n"
-	                                       "sleep 0.3\nexit 3",
+	                                       /* both strays exist before the worker ends (a
+	                                        * fixed sleep lost the race under load) */
+	                                       "while [ ! -s stray.pid ] || [ ! -s stray2.pid ]; do sleep 0.05; done\n"
+	                                       "exit 3",
 	                                       0);
 	char dir[PATH_MAX], err[BASE_ERR_LEN] = "", path[PATH_MAX + 16];
 	struct ex_run *r = NULL;
