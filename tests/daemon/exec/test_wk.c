@@ -1107,6 +1107,21 @@ static void test_outcome_files(void **state)
 	free(xml);
 }
 
+/* 1 while pid exists and is not a zombie (/proc/PID/stat's state). */
+static int alive_not_zombie(pid_t pid)
+{
+	char path[64], buf[512];
+	snprintf(path, sizeof path, "/proc/%ld/stat", (long)pid);
+	FILE *f = fopen(path, "r");
+	if (f == NULL)
+		return 0;
+	size_t n = fread(buf, 1, sizeof buf - 1, f);
+	fclose(f);
+	buf[n] = '\0';
+	const char *rp = strrchr(buf, ')'); /* the state follows the command's ")" */
+	return rp != NULL && rp[1] == ' ' && rp[2] != 'Z' && rp[2] != 'X';
+}
+
 /* A worker's child that moved to a session of its own (setsid) is not in
  * the worker's process group: it outlived its run (issue 24).  It carries
  * the worker's HTAT_WORKER mark, so it is SIGKILLed when the run ends; a
@@ -1152,18 +1167,24 @@ static void test_setsid_strays(void **state)
 		long pid = 0;
 		assert_int_equal(fscanf(f, "%ld", &pid), 1);
 		fclose(f);
-		/* it was SIGKILLed: a zombie of ours (we are the subreaper) or gone */
-		int status = 0;
+		/* it was SIGKILLed: a zombie of ours (we are the subreaper), or
+		 * one that init has not reaped yet, or gone -- within 5 s */
+		int status = 0, dead = 0;
 		double t0 = mono();
-		pid_t got;
-		while ((got = waitpid((pid_t)pid, &status, WNOHANG)) == 0 && mono() - t0 < 5)
-			usleep(10000);
-		if (got == (pid_t)pid) {
-			if (!WIFSIGNALED(status) || WTERMSIG(status) != SIGKILL)
-				fail_msg("%s %ld ended with status %d, not SIGKILL", files[i], pid, status);
-		} else if (kill((pid_t)pid, 0) == 0) {
-			fail_msg("%s %ld outlived its run", files[i], pid);
+		while (!dead && mono() - t0 < 5) {
+			pid_t got = waitpid((pid_t)pid, &status, WNOHANG);
+			if (got == (pid_t)pid) {
+				if (!WIFSIGNALED(status) || WTERMSIG(status) != SIGKILL)
+					fail_msg("%s %ld ended with status %d, not SIGKILL", files[i], pid, status);
+				dead = 1;
+			} else if (got < 0) {
+				dead = !alive_not_zombie((pid_t)pid);
+			}
+			if (!dead)
+				usleep(10000);
 		}
+		if (!dead)
+			fail_msg("%s %ld outlived its run", files[i], pid);
 	}
 	assert_int_equal(kill(sib, 0), 0); /* another run's: alive */
 	kill(sib, SIGKILL);
