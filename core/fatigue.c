@@ -126,11 +126,6 @@ int sim_fatigue_params_check(const struct sim_fatigue_params *p, char *err)
 	return 0;
 }
 
-static int params_check(const struct sim_fatigue_params *p, char *err)
-{
-	return sim_fatigue_params_check(p, err);
-}
-
 static double clamp01(double x)
 {
 	return x < 0 ? 0 : x > 1 ? 1 : x;
@@ -245,7 +240,7 @@ static void sys_init(const struct sim_fatigue_params *p, double a_t, struct fat_
 	double det = (ld + fa) * re + ld * fa;
 	if (!(det > 0)) {
 		/* R_e = 0 and F a_t = 0: M_F is constant and M_A relaxes to 1 - M_F
-		 * at rate L_D (only reachable with R = 0, which params_check refuses) */
+		 * at rate L_D (only reachable with R = 0, which sim_fatigue_params_check refuses) */
 		y->kind = 2;
 		y->xa = y->xf = 0;
 		y->l1 = -ld;
@@ -385,7 +380,7 @@ static double work_peak(const struct sim_fatigue_params *p, const struct fat_sys
 int sim_fatigue_protocol(const struct sim_fatigue_params *p, double work_s, double rest_s, double duration_s,
 			 double **peaks, int *npeaks, double *ma_end, double *mf_end, char *err)
 {
-	int rc = params_check(p, err);
+	int rc = sim_fatigue_params_check(p, err);
 	if (rc != 0)
 		return rc;
 	if (!(isfinite(work_s) && work_s > 0))
@@ -765,7 +760,7 @@ int sim_fatigue_calibrate(const double *time_s, const double *percent_mvc, int n
 	/* the starting rates only need to be positive: they are clamped below */
 	if (!(start.F > 0))
 		start.F = 1e-3;
-	int rc = params_check(&start, err);
+	int rc = sim_fatigue_params_check(&start, err);
 	if (rc != 0)
 		return rc;
 	if (n < FATIGUE_MIN_ROWS)

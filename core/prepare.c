@@ -79,9 +79,8 @@ int sim_prepare(const char *md, const struct sim_setup *s, const char *model_fil
 	out->version = sim_hash_file(path, out->version);
 	if ((rc = sim_fatigue_models_load(path, s->fatigue_model, out->fatigue, err)) != 0)
 		goto fail;
-	for (int g = 0; g < 2; g++)
-		if (s->fatigue_model == SIM_FATIGUE_MODEL_DAY)
-			out->fatigue[g].floor = s->min_control;
+	if (s->fatigue_model == SIM_FATIGUE_MODEL_DAY)
+		out->fatigue[0].floor = out->fatigue[1].floor = s->min_control;
 	snprintf(path, sizeof path, "%s/fatigue_levels.json", md);
 	out->version = sim_hash_file(path, out->version);
 

@@ -4,7 +4,7 @@
 //   Mission timelines: the done missions' timelines (GET
 //     /api/v1/simulations/{id}/timeline) overlaid, one plot per chosen
 //     quantity against mission time, one line per mission (js/timeline.js).
-//   Fatigue and effort (issue 13): for the loaded runs, a load metric (the
+//   Fatigue and effort: for the loaded runs, a load metric (the
 //     T1–C7 impulse by default) beside an effort metric (the share of the
 //     available strength used), both against a setup parameter (the
 //     fatigue level by default), one line per group.  The effort metrics

@@ -1,4 +1,4 @@
-// envelope.js -- the Envelope page (issue 22): builds the request of POST
+// envelope.js -- the Envelope page: builds the request of POST
 // /api/v1/envelopes from the form (positions and the other coordinates in
 // cm, coverages in %; the activities, fatigue levels and limit metrics from
 // GET /api/v1/options, the default metric the first key single-activity

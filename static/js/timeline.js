@@ -23,7 +23,7 @@ const DIRECTION_WORD = /\s*\b(extension|flexion|extensor|flexor)\b\s*/i;
 
 // The groups a done mission's timeline is shown in by default: the strength
 // left in both directions, the peak effort in both directions and the T1–C7
-// impulse per minute (issue 15's timeline).
+// impulse per minute (the mission timeline's).
 export const DEFAULT_GROUPS = ['strength_fraction', 'effort_peak', 't1c7_impulse_per_min_Ns'];
 
 // A colour-blind-safe palette (Okabe & Ito), as on the Analysis page.
